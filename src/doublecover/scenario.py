@@ -1,0 +1,356 @@
+"""Stage 1, the scenario: workspace, crack network, robot team and parameters.
+
+Values are frozen dataclasses validated in ``__post_init__``; build them
+directly, through ``from_dict`` or from YAML/JSON files with
+:func:`load_config`.  Crack maps (images, ``.mat`` skeletons, GeoJSON, the
+generator) are read by :mod:`doublecover.cracks`.
+
+All units are SI: metres, seconds, radians.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiLineString, Polygon, box
+
+from doublecover.errors import InvalidScenarioError
+
+#: The paper's workspace (indoor test site), metres.
+PAPER_WORKSPACE = (4.7, 4.5)
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Physical parameters of one robot; defaults are the paper's robot (Sec. V).
+
+    Attributes
+    ----------
+    r : float
+        Sensing (exploration) footprint radius [m].
+    a : float
+        Filling (service) footprint radius [m], ``a < r``.
+    v_e : float
+        Exploration and transit speed [m/s].
+    v_s : float
+        Service (filling) speed [m/s].
+    D : float
+        Nozzle offset from the body centre [m].
+    phi : float
+        Nozzle mounting angle in the body frame [rad].
+    wheel_radius : float
+        Omni-wheel radius [m].
+    wheel_base : float
+        Distance from the body centre to each wheel [m].
+    max_wheel_speed : float
+        Per-wheel angular speed limit [rad/s].  Not given in the paper; the
+        default 2 rad/s is 1.5x the wheel speed needed for ``v_e``.
+    kappa_max : float
+        Largest crack curvature the tool can follow [1/m].
+    """
+
+    r: float = 0.236
+    a: float = 0.069
+    v_e: float = 0.1
+    v_s: float = 0.03
+    D: float = 0.186
+    phi: float = math.radians(-60.0)
+    wheel_radius: float = 0.076
+    wheel_base: float = 0.21
+    max_wheel_speed: float = 2.0
+    kappa_max: float = 8.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InvalidScenarioError(f"robot.{f.name} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise InvalidScenarioError(f"robot.{f.name} must be finite, got {value}")
+        for name in ("r", "a", "v_e", "v_s", "wheel_radius", "wheel_base", "max_wheel_speed",
+                     "kappa_max"):
+            if getattr(self, name) <= 0:
+                raise InvalidScenarioError(
+                    f"robot.{name} must be positive, got {getattr(self, name)}")
+        if self.D < 0:
+            raise InvalidScenarioError(f"robot.D must be non-negative, got {self.D}")
+        if self.a >= self.r:
+            raise InvalidScenarioError(
+                f"filling radius a = {self.a} m must be smaller than sensing radius r = {self.r} m")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RobotParams:
+        """Build from a mapping; omitted keys keep the defaults, unknown keys are an error."""
+        return cls(**_checked_keys(data, cls, "robot"))
+
+
+@dataclass(frozen=True)
+class TeamParams:
+    """The robot team.
+
+    Attributes
+    ----------
+    n_robots : int
+        Number of robots N >= 1.
+    alpha : float
+        Weight of the slowest robot's finishing time in the objective
+        ``sum L + alpha * max t_f`` [m/s].  The paper leaves it open; the
+        default 0.1 m/s (= v_e) prices a second of makespan like a
+        decimetre of path.
+    """
+
+    n_robots: int = 3
+    alpha: float = 0.1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, (int, np.integer)):
+            raise InvalidScenarioError(f"team.n_robots must be an integer, got {self.n_robots!r}")
+        if self.n_robots < 1:
+            raise InvalidScenarioError(f"the team needs at least one robot, got N = {self.n_robots}")
+        if (isinstance(self.alpha, bool) or not isinstance(self.alpha, (int, float))
+                or not math.isfinite(self.alpha) or self.alpha < 0):
+            raise InvalidScenarioError(f"team.alpha must be a finite number >= 0, got {self.alpha!r}")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TeamParams:
+        """Build from a mapping; omitted keys keep the defaults, unknown keys are an error."""
+        return cls(**_checked_keys(data, cls, "team"))
+
+
+@dataclass(frozen=True)
+class CrackNetwork:
+    """A set of crack polylines in world coordinates.
+
+    Attributes
+    ----------
+    polylines : tuple of (K, 2) float arrays [m]
+        Each crack as an ordered polyline, K >= 2.  Polylines may cross and
+        branch off one another; :func:`doublecover.cracks.build_crack_graph`
+        nodes them at junctions.
+
+    Examples
+    --------
+    >>> net = CrackNetwork.from_lists([[(0, 0), (1, 0)], [(0.5, -0.5), (0.5, 0.5)]])
+    >>> round(net.length, 3)
+    2.0
+    """
+
+    polylines: tuple[np.ndarray, ...]
+
+    def __post_init__(self) -> None:
+        checked = []
+        for i, pl in enumerate(self.polylines):
+            xy = np.asarray(pl, dtype=float)
+            if xy.ndim != 2 or xy.shape[1] != 2:
+                raise InvalidScenarioError(f"crack {i} must be a (K, 2) array of points, got shape {xy.shape}")
+            if not np.all(np.isfinite(xy)):
+                bad = xy[~np.all(np.isfinite(xy), axis=1)][0]
+                raise InvalidScenarioError(f"crack {i} has a non-finite coordinate {tuple(bad)}")
+            # Repeated consecutive points carry no geometry; drop them.
+            keep = np.ones(len(xy), dtype=bool)
+            keep[1:] = np.any(np.diff(xy, axis=0) != 0, axis=1)
+            xy = xy[keep]
+            if len(xy) < 2:
+                raise InvalidScenarioError(f"crack {i} has fewer than two distinct points")
+            xy.setflags(write=False)
+            checked.append(xy)
+        object.__setattr__(self, "polylines", tuple(checked))
+
+    @classmethod
+    def from_lists(cls, polylines: Sequence[Sequence[Sequence[float]]]) -> CrackNetwork:
+        """Build from nested lists ``[[(x, y), ...], ...]`` [m]."""
+        return cls(tuple(np.asarray(p, dtype=float) for p in polylines))
+
+    @property
+    def length(self) -> float:
+        """Total crack length [m]."""
+        return float(sum(np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in self.polylines))
+
+    def geometry(self) -> MultiLineString:
+        """All cracks as one shapely MultiLineString."""
+        return MultiLineString([LineString(p) for p in self.polylines])
+
+    def transformed(self, matrix: np.ndarray, offset: np.ndarray | None = None) -> CrackNetwork:
+        """Apply ``xy @ matrix.T + offset`` to every point (rotation, scaling, shift)."""
+        off = np.zeros(2) if offset is None else np.asarray(offset, dtype=float)
+        return CrackNetwork(tuple(p @ np.asarray(matrix).T + off for p in self.polylines))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete double-coverage problem.
+
+    Attributes
+    ----------
+    workspace : shapely.Polygon
+        The workspace W [m]; a rectangle ``[0, l] x [0, w]`` by default, but
+        any simple polygon is accepted.
+    cracks : CrackNetwork
+        The linear features C to service, inside W.
+    robot : RobotParams
+        Parameters shared by every robot.
+    team : TeamParams
+        Team size and objective weight.
+    start_poses : (N, 3) float array [m, m, rad] or None
+        Optional start poses; robots then approach their sub-paths.
+    sweep_angle : float
+        Direction of the boustrophedon slice lines [rad]; 0 sweeps along x
+        with lanes parallel to y.
+    name : str
+        A label used in reports.
+    """
+
+    workspace: Polygon
+    cracks: CrackNetwork
+    robot: RobotParams = field(default_factory=RobotParams)
+    team: TeamParams = field(default_factory=TeamParams)
+    start_poses: np.ndarray | None = None
+    sweep_angle: float = 0.0
+    name: str = "scenario"
+
+    def __post_init__(self) -> None:
+        ws = self.workspace
+        if not isinstance(ws, Polygon) or ws.is_empty:
+            raise InvalidScenarioError("the workspace must be a non-empty polygon")
+        if not np.all(np.isfinite(shapely.get_coordinates(ws))):
+            raise InvalidScenarioError("the workspace has a non-finite coordinate")
+        if not ws.is_valid or ws.area <= 0:
+            raise InvalidScenarioError("the workspace polygon is invalid or has zero area")
+        if not self.cracks.polylines:
+            raise InvalidScenarioError("the crack map is empty: there is nothing to service")
+        tol = 1e-9 * max(1.0, math.sqrt(ws.area))
+        grown = ws.buffer(tol)
+        for i, pl in enumerate(self.cracks.polylines):
+            inside = shapely.contains_xy(grown, pl[:, 0], pl[:, 1])
+            if not inside.all():
+                x, y = pl[~inside][0]
+                raise InvalidScenarioError(f"crack {i} leaves the workspace at ({x:.3f}, {y:.3f})")
+        if self.start_poses is not None:
+            sp = np.asarray(self.start_poses, dtype=float)
+            if sp.shape != (self.team.n_robots, 3) or not np.all(np.isfinite(sp)):
+                raise InvalidScenarioError(
+                    f"start_poses must be a finite ({self.team.n_robots}, 3) array, got shape {sp.shape}")
+            object.__setattr__(self, "start_poses", sp)
+        if not math.isfinite(self.sweep_angle):
+            raise InvalidScenarioError("sweep_angle must be finite")
+
+    @staticmethod
+    def rectangle(length: float, width: float) -> Polygon:
+        """The workspace ``[0, length] x [0, width]`` [m]."""
+        if not (math.isfinite(length) and math.isfinite(width)) or length <= 0 or width <= 0:
+            raise InvalidScenarioError(f"workspace size must be positive, got {length} x {width}")
+        return box(0.0, 0.0, float(length), float(width))
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def default_demo(cls, *, seed: int = 7, n_robots: int = 3) -> Scenario:
+        """The built-in demo: a generated density-80 uniform map on the paper's site."""
+        from doublecover.cracks.generator import generate_crack_network
+
+        ws = cls.rectangle(*PAPER_WORKSPACE)
+        cracks = generate_crack_network(ws, density=80, distribution="uniform", rng=seed)
+        return cls(workspace=ws, cracks=cracks, team=TeamParams(n_robots=n_robots),
+                   name=f"demo-u80-seed{seed}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready description (workspace exterior, cracks, parameters)."""
+        return {
+            "name": self.name,
+            "workspace": [list(map(float, c)) for c in self.workspace.exterior.coords],
+            "cracks": [p.tolist() for p in self.cracks.polylines],
+            "robot": dataclasses.asdict(self.robot),
+            "team": dataclasses.asdict(self.team),
+            "start_poses": None if self.start_poses is None else self.start_poses.tolist(),
+            "sweep_angle": self.sweep_angle,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        """Inverse of :meth:`to_dict`; also the schema of YAML/JSON scenario files.
+
+        ``workspace`` is either ``[l, w]`` (a rectangle) or a list of
+        ``[x, y]`` vertices; ``cracks`` is a list of polylines.
+        """
+        allowed = {"name", "workspace", "cracks", "robot", "team", "start_poses", "sweep_angle"}
+        unknown = set(data) - allowed
+        if unknown:
+            raise InvalidScenarioError(f"unknown scenario key(s): {', '.join(sorted(unknown))}")
+        if "cracks" not in data or "workspace" not in data:
+            raise InvalidScenarioError("a scenario needs 'workspace' and 'cracks'")
+        wsd = data["workspace"]
+        try:
+            if len(wsd) == 2 and all(isinstance(v, (int, float)) for v in wsd):
+                ws = cls.rectangle(float(wsd[0]), float(wsd[1]))
+            else:
+                ws = Polygon([tuple(map(float, p)) for p in wsd])
+            cracks = CrackNetwork.from_lists(data["cracks"])
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, InvalidScenarioError):
+                raise
+            raise InvalidScenarioError(f"malformed scenario geometry: {exc}") from None
+        return cls(
+            workspace=ws,
+            cracks=cracks,
+            robot=RobotParams.from_dict(data.get("robot") or {}),
+            team=TeamParams.from_dict(data.get("team") or {}),
+            start_poses=None if data.get("start_poses") is None else np.asarray(data["start_poses"], float),
+            sweep_angle=float(data.get("sweep_angle", 0.0)),
+            name=str(data.get("name", "scenario")),
+        )
+
+
+def _checked_keys(data: Mapping[str, Any], klass: type, section: str) -> dict[str, Any]:
+    if not isinstance(data, Mapping):
+        raise InvalidScenarioError(f"config section '{section}' must be a mapping")
+    names = {f.name for f in dataclasses.fields(klass)}
+    unknown = set(data) - names
+    if unknown:
+        raise InvalidScenarioError(
+            f"unknown key(s) in '{section}': {', '.join(sorted(unknown))} "
+            f"(allowed: {', '.join(sorted(names))})")
+    return dict(data)
+
+
+def read_mapping_file(path: str | Path) -> dict[str, Any]:
+    """Read a YAML or JSON file holding a mapping, with one-line errors."""
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InvalidScenarioError(f"cannot read {p}: {exc.strerror or exc}") from None
+    try:
+        data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InvalidScenarioError(f"{p} is not valid {'JSON' if p.suffix == '.json' else 'YAML'}: {first}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise InvalidScenarioError(f"{p} must hold a mapping at the top level")
+    return data
+
+
+def load_config(path: str | Path) -> tuple[RobotParams, TeamParams]:
+    """Read a ``--config`` file: optional sections ``robot`` and ``team``.
+
+    Omitted keys keep the paper's defaults; unknown keys are an error.
+    """
+    data = read_mapping_file(path)
+    unknown = set(data) - {"robot", "team"}
+    if unknown:
+        raise InvalidScenarioError(
+            f"unknown section(s) in {path}: {', '.join(sorted(unknown))} (allowed: robot, team)")
+    return RobotParams.from_dict(data.get("robot") or {}), TeamParams.from_dict(data.get("team") or {})

@@ -1,0 +1,231 @@
+"""Trajectories: what a plan is made of, and plan.json.
+
+A robot's trajectory is a sequence of :class:`Segment` objects, each a
+polyline with one task mode: ``explore`` (boustrophedon lanes, at v_e),
+``service`` (robot centre on the simplified crack path, nozzle on the crack,
+at v_s) or ``transit`` (travel and connections, at v_e).  Consecutive
+segments of one robot join end to start.
+
+Tour realisation (DESIGN stage 7) lives in :mod:`doublecover.routing.realise`;
+this module only holds the value types and their JSON form.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from doublecover.errors import InvalidScenarioError
+from doublecover.scenario import RobotParams, Scenario
+
+PLAN_FORMAT = "doublecover-plan/1"
+
+
+class Mode(enum.StrEnum):
+    """Task mode of a trajectory segment."""
+
+    EXPLORE = "explore"
+    SERVICE = "service"
+    TRANSIT = "transit"
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A piece of one robot's trajectory in one mode.
+
+    Attributes
+    ----------
+    mode : Mode
+    xy : (K, 2) float array [m]
+        Robot-centre polyline, K >= 2.
+    crack : (M, 2) float array [m] or None
+        For service segments, the crack interval b(e) the nozzle traces,
+        oriented like ``xy``; None otherwise.
+    edge : int or None
+        Id of the G_sim edge the segment realises (None for connections).
+    """
+
+    mode: Mode
+    xy: np.ndarray
+    crack: np.ndarray | None = None
+    edge: int | None = None
+
+    def __post_init__(self) -> None:
+        xy = np.asarray(self.xy, dtype=float)
+        if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) < 2:
+            raise ValueError(f"segment xy must be (K>=2, 2), got {xy.shape}")
+        object.__setattr__(self, "xy", xy)
+        object.__setattr__(self, "mode", Mode(self.mode))
+        if self.crack is not None:
+            object.__setattr__(self, "crack", np.asarray(self.crack, dtype=float))
+
+    @property
+    def length(self) -> float:
+        """Arc length of the robot-centre path [m]."""
+        return float(np.linalg.norm(np.diff(self.xy, axis=0), axis=1).sum())
+
+    def speed(self, robot: RobotParams) -> float:
+        """Nominal speed of this segment [m/s]."""
+        return robot.v_s if self.mode is Mode.SERVICE else robot.v_e
+
+    def duration(self, robot: RobotParams) -> float:
+        """Nominal time to drive the segment [s]."""
+        return self.length / self.speed(robot)
+
+    def reversed(self) -> Segment:
+        """The same segment driven the other way."""
+        return Segment(self.mode, self.xy[::-1], None if self.crack is None else self.crack[::-1],
+                       self.edge)
+
+    def to_dict(self, robot: RobotParams) -> dict[str, Any]:
+        return {
+            "mode": self.mode.value,
+            "speed": self.speed(robot),
+            "edge": self.edge,
+            "xy": np.round(self.xy, 9).tolist(),
+            "crack": None if self.crack is None else np.round(self.crack, 9).tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Segment:
+        return cls(Mode(data["mode"]), np.asarray(data["xy"], float),
+                   None if data.get("crack") is None else np.asarray(data["crack"], float),
+                   data.get("edge"))
+
+
+@dataclass(frozen=True)
+class RobotPath:
+    """One robot's whole trajectory.
+
+    Attributes
+    ----------
+    segments : tuple of Segment
+        Joined end to start; may be empty for an idle robot.
+    """
+
+    segments: tuple[Segment, ...]
+
+    @property
+    def length(self) -> float:
+        """Arc length [m]."""
+        return float(sum(s.length for s in self.segments))
+
+    def duration(self, robot: RobotParams) -> float:
+        """Finishing time at nominal speeds [s]."""
+        return float(sum(s.duration(robot) for s in self.segments))
+
+    def xy(self) -> np.ndarray:
+        """The whole robot-centre polyline, (K, 2) [m]."""
+        if not self.segments:
+            return np.zeros((0, 2))
+        parts = [self.segments[0].xy] + [s.xy[1:] for s in self.segments[1:]]
+        return np.vstack(parts)
+
+    def length_by_mode(self) -> dict[str, float]:
+        out = {m.value: 0.0 for m in Mode}
+        for s in self.segments:
+            out[s.mode.value] += s.length
+        return out
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The result of every planner: one trajectory per robot, plus bookkeeping.
+
+    Attributes
+    ----------
+    planner : str
+        Planner name (``hcmr``, ``scc``, ``g-mscc``, ...).
+    scenario : Scenario
+        The problem that was planned.
+    robots : tuple of RobotPath
+        One per robot, ``len(robots) == scenario.team.n_robots``.
+    connection_length : float
+        Length of the connections the realiser had to insert [m].
+    timings : dict of str to float
+        Planning time per stage [s].
+    metrics : dict
+        Filled by :func:`doublecover.metrics.evaluate`; the ``metrics.json`` body.
+    info : dict
+        Planner-specific facts (number of candidate tours, Morse boundedness, ...).
+    seed : int
+    """
+
+    planner: str
+    scenario: Scenario
+    robots: tuple[RobotPath, ...]
+    connection_length: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+
+    def with_metrics(self, metrics: Mapping[str, Any]) -> Plan:
+        from dataclasses import replace
+
+        return replace(self, metrics=dict(metrics))
+
+    def to_dict(self) -> dict[str, Any]:
+        robot = self.scenario.robot
+        return {
+            "format": PLAN_FORMAT,
+            "planner": self.planner,
+            "seed": self.seed,
+            "scenario": self.scenario.to_dict(),
+            "connection_length_m": self.connection_length,
+            "info": self.info,
+            "robots": [
+                {
+                    "robot": i,
+                    "path_length_m": p.length,
+                    "time_s": p.duration(robot),
+                    "segments": [s.to_dict(robot) for s in p.segments],
+                }
+                for i, p in enumerate(self.robots)
+            ],
+        }
+
+    def to_json(self) -> str:
+        """Deterministic JSON text (no timings: same seed, same bytes)."""
+        return json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n"
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Plan:
+        if data.get("format") != PLAN_FORMAT:
+            raise InvalidScenarioError(
+                f"not a doublecover plan (format {data.get('format')!r}, expected {PLAN_FORMAT!r})")
+        try:
+            scenario = Scenario.from_dict(data["scenario"])
+            robots = tuple(
+                RobotPath(tuple(Segment.from_dict(s) for s in r["segments"])) for r in data["robots"])
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, InvalidScenarioError):
+                raise
+            raise InvalidScenarioError(f"malformed plan: {exc}") from None
+        return cls(planner=str(data.get("planner", "?")), scenario=scenario, robots=robots,
+                   connection_length=float(data.get("connection_length_m", 0.0)),
+                   info=dict(data.get("info", {})), seed=int(data.get("seed", 0)))
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Plan:
+        p = Path(path)
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise InvalidScenarioError(f"cannot read {p}: {exc.strerror or exc}") from None
+        except json.JSONDecodeError as exc:
+            raise InvalidScenarioError(f"{p} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
+        if not isinstance(data, dict):
+            raise InvalidScenarioError(f"{p} is not a doublecover plan")
+        return cls.from_dict(data)
+
+
+def join_segments(segments: Sequence[Segment]) -> list[Segment]:
+    """Drop zero-length segments; consecutive segments are assumed joined."""
+    return [s for s in segments if s.length > 0.0]
