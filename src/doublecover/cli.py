@@ -1,5 +1,359 @@
-"""Command-line interface (filled in by the pipeline stage)."""
+"""The ``doublecover`` command line: plan, simulate, bench, generate, demo, show.
+
+A thin layer over the library: ``main(argv)`` parses, calls, writes files
+and turns every :class:`~doublecover.errors.DoubleCoverError` into one line
+on stderr and exit code 2.  Existing output files are never overwritten
+without ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from doublecover.errors import DoubleCoverError, InvalidScenarioError
+from doublecover.scenario import PAPER_WORKSPACE, Scenario, TeamParams, load_config
+
+EXIT_USAGE = 2
+EXIT_INTERNAL = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error instead of a usage dump."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+class UserError(DoubleCoverError):
+    """A problem with the command line itself (paths, existing outputs)."""
+
+
+# ----------------------------------------------------------------- helpers
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _out_files(out: Path, names: Sequence[str], force: bool) -> dict[str, Path]:
+    """The output paths in ``out``, refusing to overwrite without ``force``."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} exists and is not a folder")
+    paths = {n: out / n for n in names}
+    existing = [p for p in paths.values() if p.exists()]
+    if existing and not force:
+        raise UserError(f"{existing[0]} already exists; pass --force to overwrite it "
+                        "or choose another --out folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
+    return paths
+
+
+def _write_text(path: Path, text: str) -> None:
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _json_text(data: Any) -> str:
+    return json.dumps(data, indent=1, sort_keys=True) + "\n"
+
+
+GEOJSON_TYPES = {"FeatureCollection", "Feature", "LineString", "MultiLineString",
+                 "GeometryCollection", "Point", "Polygon", "MultiPolygon", "MultiPoint"}
+
+
+def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence[float] | None,
+                  scale: float | None, config: str | None, sweep_angle: float | None
+                  ) -> tuple[Scenario, dict[str, float]]:
+    """A scenario from a crack map or scenario file plus command-line overrides.
+
+    Returns the scenario and the time spent extracting cracks [s].
+    """
+    from doublecover.cracks.io import load_crack_map
+    from doublecover.scenario import RobotParams, read_mapping_file
+
+    p = Path(path)
+    if not p.exists():
+        raise InvalidScenarioError(f"cannot read {p}: no such file")
+    if p.is_dir():
+        raise InvalidScenarioError(f"{p} is a folder, not a crack map")
+    robot, team = (RobotParams(), TeamParams()) if config is None else load_config(config)
+    ws_poly = None if workspace is None else Scenario.rectangle(*workspace)
+    timings: dict[str, float] = {}
+    suffix = p.suffix.lower()
+    data = None
+    if suffix in (".yaml", ".yml"):
+        data = read_mapping_file(p)
+    elif suffix == ".json":
+        data = read_mapping_file(p)
+        if data.get("type") in GEOJSON_TYPES:
+            data = None
+    if data is not None and "cracks" in data:
+        sc = Scenario.from_dict(data)
+        if ws_poly is not None:
+            sc = sc.replace(workspace=ws_poly)
+        if config is not None:
+            sc = sc.replace(robot=robot, team=team)
+    else:
+        t0 = time.perf_counter()
+        cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale)
+        timings["extract"] = time.perf_counter() - t0
+        sc = Scenario(workspace=ws, cracks=cracks, robot=robot, team=team, name=p.stem)
+    if n_robots is not None:
+        sc = sc.replace(team=TeamParams(n_robots=n_robots, alpha=sc.team.alpha))
+    if sweep_angle is not None:
+        sc = sc.replace(sweep_angle=math.radians(sweep_angle))
+    return sc, timings
+
+
+def write_plan_outputs(plan: Any, files: dict[str, Path]) -> None:
+    """plan.json, metrics.json, plan.png and plan.geojson."""
+    from doublecover.plotting.plan import save_plan_figure
+
+    _write_text(files["plan.json"], plan.to_json())
+    _write_text(files["metrics.json"], _json_text(plan.metrics))
+    _write_text(files["plan.geojson"], _json_text(plan.to_geojson()))
+    save_plan_figure(plan, files["plan.png"])
+
+
+PLAN_FILES = ("plan.json", "metrics.json", "plan.png", "plan.geojson")
+
+
+def _summary(m: dict[str, Any]) -> str:
+    return (f"{m['planner']}: N = {m['n_robots']}, path {m['total_path_length_m']:.2f} m "
+            f"(>= {m['lower_bound_path_m']:.2f}), task time {m['task_time_s']:.1f} s "
+            f"(>= {m['lower_bound_time_s']:.1f}), sensor coverage {m['sensor_coverage']:.4f}, "
+            f"filling coverage {m['filling_coverage']:.4f}, conflicts {m['conflicts']}, "
+            f"planned in {m['planning_time_s']:.2f} s")
+
+
+# ----------------------------------------------------------------- commands
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from doublecover.pipeline import plan
+
+    sc, timings = load_scenario(args.map, n_robots=args.robots, workspace=args.workspace,
+                                scale=args.scale, config=args.config,
+                                sweep_angle=args.sweep_angle)
+    files = _out_files(Path(args.out), PLAN_FILES, args.force)
+    result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings)
+    write_plan_outputs(result, files)
+    print(_summary(result.metrics))
+    print(f"wrote {', '.join(str(p) for p in files.values())}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from doublecover.pipeline import plan
+
+    files = _out_files(Path(args.out), PLAN_FILES, args.force)
+    sc = Scenario.default_demo(seed=args.seed, n_robots=args.robots)
+    result = plan(sc, planner=args.planner, seed=args.seed)
+    write_plan_outputs(result, files)
+    print(f"demo: a generated density-80 crack map on the paper's {PAPER_WORKSPACE[0]} m x "
+          f"{PAPER_WORKSPACE[1]} m site")
+    print(_summary(result.metrics))
+    print(f"wrote {', '.join(str(p) for p in files.values())}")
+    return 0
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from doublecover.cracks.generator import generate_crack_network
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise UserError(f"{out} already exists; pass --force to overwrite it")
+    ws = Scenario.rectangle(*(args.workspace or PAPER_WORKSPACE))
+    cracks = generate_crack_network(ws, density=args.density, distribution=args.distribution,
+                                    rng=args.seed)
+    suffix = out.suffix.lower()
+    if suffix in (".geojson", ".json"):
+        data = {"type": "FeatureCollection", "features": [
+            {"type": "Feature", "properties": {"crack": i},
+             "geometry": {"type": "LineString", "coordinates": p.tolist()}}
+            for i, p in enumerate(cracks.polylines)]}
+        _write_text(out, _json_text(data))
+    elif suffix in (".yaml", ".yml"):
+        import yaml
+
+        sc = Scenario(workspace=ws, cracks=cracks, name=out.stem)
+        d = sc.to_dict()
+        d["workspace"] = [float(v) for v in (args.workspace or PAPER_WORKSPACE)]
+        _write_text(out, yaml.safe_dump(d, sort_keys=False))
+    else:
+        raise UserError(f"--out must end in .geojson, .json or .yaml, got {out.name!r}")
+    print(f"wrote {out}: {len(cracks.polylines)} cracks, {cracks.length:.2f} m "
+          f"({args.distribution}, density {args.density}, seed {args.seed})")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from doublecover.plotting.plan import save_plan_figure
+    from doublecover.trajectory import Plan
+
+    plan = Plan.from_file(args.plan)
+    out = Path(args.out) if args.out else Path(args.plan).with_suffix(".png")
+    if out.exists() and not args.force:
+        raise UserError(f"{out} already exists; pass --force to overwrite it or give --out")
+    metrics_path = Path(args.plan).with_name("metrics.json")
+    if metrics_path.exists():
+        try:
+            plan = plan.with_metrics(json.loads(metrics_path.read_text(encoding="utf-8")))
+            print(_summary(plan.metrics))
+        except (json.JSONDecodeError, KeyError):
+            pass
+    for i, r in enumerate(plan.robots):
+        print(f"robot {i + 1}: {len(r.segments)} segments, {r.length:.2f} m, "
+              f"{r.duration(plan.scenario.robot):.1f} s")
+    save_plan_figure(plan, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from doublecover.control.simulate import simulate_plan, write_simulation_outputs
+    from doublecover.trajectory import Plan
+
+    plan = Plan.from_file(args.plan)
+    names = ["sim_metrics.json", "simulation.png"] + ([] if args.no_animation else ["simulation.gif"])
+    _out_files(Path(args.out), names, args.force)
+    result = simulate_plan(plan, dt=args.dt, horizon=args.horizon)
+    written = write_simulation_outputs(result, Path(args.out), animation=not args.no_animation)
+    m = result.metrics()
+    print(f"simulated {m['n_robots']} robots: task time {m['task_time_s']:.1f} s, filling "
+          f"coverage {m['filling_coverage']:.4f} (1 cm), tracking error p95 "
+          f"{1000 * m['tracking_error_p95_m']:.1f} mm, failed solves {m['failed_solves']}")
+    print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from doublecover.bench import run_bench
+
+    return run_bench(args)
+
+
+# ----------------------------------------------------------------- parser
+
+def build_parser() -> argparse.ArgumentParser:
+    from doublecover.routing import planner_names
+
+    p = _Parser(prog="doublecover",
+                description="Multi-robot double coverage planning (HCMR): sense a whole "
+                            "workspace and service every crack in it.")
+    p.add_argument("--version", action="version", version="doublecover 0.1.0")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def common_plan(sp: argparse.ArgumentParser, default_out: str | None) -> None:
+        sp.add_argument("--robots", "-n", type=_positive_int, default=None,
+                        help="number of robots N (default: 3, or the config's team.n_robots)")
+        sp.add_argument("--planner", choices=planner_names(), default=_default_planner(),
+                        help="planner (default: %(default)s)")
+        sp.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+        sp.add_argument("--out", required=default_out is None, default=default_out,
+                        help="output folder" + (f" (default: {default_out})" if default_out else ""))
+        sp.add_argument("--force", action="store_true", help="overwrite existing output files")
+
+    sp = sub.add_parser("plan", help="plan a mission on a crack map or scenario file")
+    sp.add_argument("map", help="crack map: .png/.jpg image, .mat skeleton, .geojson, "
+                                "or a .yaml/.json scenario")
+    sp.add_argument("--workspace", nargs=2, type=_finite_float, metavar=("L", "W"),
+                    help="rectangular workspace size [m] (default: the paper's 4.7 x 4.5, "
+                         "or the image size times --scale)")
+    sp.add_argument("--scale", type=_finite_float, metavar="M_PER_PX",
+                    help="image scale [m/px] (default: fit the image to the workspace)")
+    sp.add_argument("--config", help="YAML/JSON file with 'robot' and 'team' sections")
+    sp.add_argument("--sweep-angle", type=_finite_float, default=None, metavar="DEG",
+                    help="direction of the sweep lanes [deg] (default: 0, lanes along y)")
+    common_plan(sp, None)
+    sp.set_defaults(func=cmd_plan)
+
+    sp = sub.add_parser("demo", help="plan the built-in demo map and write the four files")
+    common_plan(sp, "doublecover-demo")
+    sp.set_defaults(func=cmd_demo, robots=3)
+
+    sp = sub.add_parser("generate", help="generate a synthetic crack map")
+    sp.add_argument("--density", type=_finite_float, default=80.0,
+                    help="density label as in the dataset, 35..100 (default: 80)")
+    sp.add_argument("--distribution", choices=("uniform", "gaussian"), default="uniform")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--workspace", nargs=2, type=_finite_float, metavar=("L", "W"))
+    sp.add_argument("--out", required=True, help="output file (.geojson or .yaml scenario)")
+    sp.add_argument("--force", action="store_true")
+    sp.set_defaults(func=cmd_generate)
+
+    sp = sub.add_parser("show", help="draw a plan.json and print its summary")
+    sp.add_argument("plan")
+    sp.add_argument("--out", help="PNG path (default: next to the plan)")
+    sp.add_argument("--force", action="store_true")
+    sp.set_defaults(func=cmd_show)
+
+    sp = sub.add_parser("simulate", help="closed-loop MPC simulation of a plan")
+    sp.add_argument("plan")
+    sp.add_argument("--out", required=True)
+    sp.add_argument("--dt", type=_finite_float, default=0.01, help="control step [s]")
+    sp.add_argument("--horizon", type=_positive_int, default=20, help="MPC horizon H")
+    sp.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    sp.add_argument("--force", action="store_true")
+    sp.set_defaults(func=cmd_simulate)
+
+    from doublecover.bench import add_bench_parser
+
+    add_bench_parser(sub)
+    return p
+
+
+def _default_planner() -> str:
+    from doublecover.routing import planner_names
+
+    return "hcmr" if "hcmr" in planner_names() else "g-mscc"
 
 
 def main(argv: list[str] | None = None) -> int:
-    return 0
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "robots", None) is not None and args.robots < 1:
+        print(f"doublecover: error: the team needs at least one robot, got N = {args.robots}",
+              file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        return int(args.func(args))
+    except DoubleCoverError as exc:
+        print(f"doublecover: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("doublecover: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence against tracebacks
+        if os.environ.get("DOUBLECOVER_DEBUG"):
+            raise
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"doublecover: internal error: {type(exc).__name__}: {msg} "
+              "(set DOUBLECOVER_DEBUG=1 for the traceback)", file=sys.stderr)
+        return EXIT_INTERNAL

@@ -195,6 +195,28 @@ class Plan:
         """Deterministic JSON text (no timings: same seed, same bytes)."""
         return json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n"
 
+    def to_geojson(self) -> dict[str, Any]:
+        """A GeoJSON FeatureCollection, one LineString feature per robot segment.
+
+        Properties: ``robot`` (0-based), ``order`` (index along the robot's
+        path), ``mode``, ``speed`` [m/s], ``edge`` (G_sim edge id or null)
+        and ``length_m``.  Coordinates are the planner's metres (no CRS).
+        """
+        robot = self.scenario.robot
+        feats = [
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": np.round(seg.xy, 9).tolist()},
+                "properties": {"robot": i, "order": k, "mode": seg.mode.value,
+                               "speed": seg.speed(robot), "edge": seg.edge,
+                               "length_m": seg.length},
+            }
+            for i, path in enumerate(self.robots)
+            for k, seg in enumerate(path.segments)
+        ]
+        return {"type": "FeatureCollection", "features": feats,
+                "properties": {"planner": self.planner, "units": "m"}}
+
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Plan:
         if data.get("format") != PLAN_FORMAT:

@@ -1,0 +1,114 @@
+"""Routing: tours of G_sim, their realisation and split, and the planners.
+
+Every planner has the same signature, :data:`Planner`: it takes the
+prepared :class:`PlanningProblem` and a random generator and returns a
+:class:`RoutingResult`.  :func:`get_planner` looks one up by name; the
+benchmark treats them all alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from doublecover.cracks.graph import CrackGraph
+from doublecover.decomposition import Decomposition
+from doublecover.errors import InvalidScenarioError
+from doublecover.graphs import GlobalGraphs
+from doublecover.routing.realise import Chain, Tour, realise_tour
+from doublecover.routing.split import Split, split_chain
+from doublecover.scenario import Scenario
+from doublecover.trajectory import RobotPath
+
+
+@dataclass(frozen=True)
+class PlanningProblem:
+    """Everything a planner needs, in the planning frame (sweep along x).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario, rotated so that the sweep runs along x.
+    crack_graph : CrackGraph
+    decomposition : Decomposition
+    graphs : GlobalGraphs
+    """
+
+    scenario: Scenario
+    crack_graph: CrackGraph
+    decomposition: Decomposition
+    graphs: GlobalGraphs
+
+    @property
+    def workspace(self) -> Polygon:
+        return self.scenario.workspace
+
+    def start_positions(self) -> np.ndarray | None:
+        sp = self.scenario.start_poses
+        return None if sp is None else sp[:, :2]
+
+
+@dataclass(frozen=True)
+class RoutingResult:
+    """What a planner returns.
+
+    Attributes
+    ----------
+    robots : tuple of RobotPath
+        One per robot.
+    connection_length : float
+        Length of the connections the realiser inserted, kept in the paths [m].
+    info : dict
+        Planner-specific facts, JSON-ready.
+    """
+
+    robots: tuple[RobotPath, ...]
+    connection_length: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+Planner = Callable[[PlanningProblem, np.random.Generator], RoutingResult]
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """A tour, its realisation and its best split."""
+
+    tour: tuple[tuple[int, int, int], ...]
+    chain: Chain
+    split: Split
+
+
+def allocate(problem: PlanningProblem, tour: Tour) -> Allocation:
+    """Realise ``tour`` and split it among the team (the shared back end of planners)."""
+    sc = problem.scenario
+    chain = realise_tour(tour, problem.graphs.sim, decomposition=problem.decomposition,
+                         crack_graph=problem.crack_graph, workspace=sc.workspace)
+    split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
+                        start_positions=problem.start_positions(), workspace=sc.workspace)
+    return Allocation(tuple(tour), chain, split)
+
+
+def get_planner(name: str) -> Planner:
+    """The planner registered under ``name``."""
+    from doublecover.routing.planners import PLANNERS
+
+    try:
+        return PLANNERS[name]
+    except KeyError:
+        raise InvalidScenarioError(
+            f"unknown planner {name!r} (choose from {', '.join(sorted(PLANNERS))})") from None
+
+
+def planner_names() -> list[str]:
+    from doublecover.routing.planners import PLANNERS
+
+    return sorted(PLANNERS)
+
+
+__all__ = ["Allocation", "Planner", "PlanningProblem", "RoutingResult", "allocate",
+           "get_planner", "planner_names"]

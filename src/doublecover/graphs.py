@@ -1,0 +1,319 @@
+"""Stage 6: the global graphs G_aug and G_sim (paper III-A, DESIGN stage 6).
+
+G_c (cracks) and G_w (Reeb graph of A_w) are joined: every crack vertex of
+V_m that sits at a critical point of its own dilation is *linked* to that
+Reeb vertex, and linked pairs are contracted (paper Fig. 2b: crack edge
+(n1, n2) becomes (c2, n2)).  Odd-degree vertices are then paired by a
+minimum-weight perfect matching on length-weighted free-space distances
+(straight lines in a convex workspace, visibility-graph shortest paths
+otherwise), and each matched pair gets a ``transit`` edge.  The result is
+connected and Eulerian by construction.
+
+Attribute schema (plain ``networkx.MultiGraph``; do not subclass)
+------------------------------------------------------------------
+Nodes (ints; Reeb vertices are ``0 .. n_w - 1``, crack node ``i`` of G_c is
+``n_w + i``):
+
+``pos``
+    (2,) float array [m], the vertex position.
+``kind``
+    ``"reeb"`` or ``"crack"``.
+
+Edges:
+
+``id``
+    int, unique within the graph, stable for a given input.
+``kind``
+    ``"cell"`` (a Reeb cell to sweep), ``"crack"`` (a crack edge to
+    service), ``"link"`` (G_aug only: crack vertex to Reeb vertex) or
+    ``"transit"`` (a matching edge: travel without work).
+``length``
+    float [m]: sweep length of a cell, service-path length of a crack edge,
+    free-path length of a link or transit edge.
+``cell``
+    int, index into :attr:`Decomposition.cells` (cell edges only).
+``crack``
+    int, index into :attr:`CrackGraph.edges` (crack edges only).
+``geometry``
+    (K, 2) float array [m], nominal geometry from ``pos[u]`` towards
+    ``pos[v]`` in the order the edge was added (links and transits: the
+    free path; cells: the Reeb edge between the two critical points;
+    cracks: the service segment).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon
+
+from doublecover.cracks.graph import CrackGraph
+from doublecover.decomposition import Decomposition
+from doublecover.errors import InfeasiblePlanError
+
+CELL, CRACK, LINK, TRANSIT = "cell", "crack", "link", "transit"
+
+
+@dataclass(frozen=True)
+class GlobalGraphs:
+    """G_aug and G_sim for one scenario.
+
+    Attributes
+    ----------
+    aug : networkx.MultiGraph
+        G_c disjoint-union G_w plus link and transit edges.
+    sim : networkx.MultiGraph
+        G_aug with every link contracted; connected and Eulerian.
+    links : tuple of (int, int)
+        The contracted (crack node, Reeb node) pairs, G_aug node ids.
+    node_of : dict of int to int
+        G_aug node -> G_sim node.
+    n_reeb : int
+        Number of Reeb vertices (G_aug nodes ``0 .. n_reeb - 1``).
+    """
+
+    aug: nx.MultiGraph
+    sim: nx.MultiGraph
+    links: tuple[tuple[int, int], ...]
+    node_of: dict[int, int]
+    n_reeb: int
+
+
+def free_path(p: np.ndarray, q: np.ndarray, workspace: Polygon) -> np.ndarray:
+    """Shortest path from ``p`` to ``q`` inside ``workspace``, as a (K, 2) polyline [m].
+
+    A straight line when it stays in the workspace (always, for a convex
+    one); otherwise the shortest path in the visibility graph of the
+    workspace's vertices.
+
+    >>> from shapely.geometry import box
+    >>> free_path(np.array([0.0, 0.0]), np.array([1.0, 1.0]), box(0, 0, 2, 2)).tolist()
+    [[0.0, 0.0], [1.0, 1.0]]
+    """
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    grown = workspace.buffer(1e-9)
+    if np.allclose(p, q) or grown.covers(LineString([p, q])):
+        return np.vstack([p, q])
+    rings = [np.asarray(workspace.exterior.coords)[:-1]] + [
+        np.asarray(r.coords)[:-1] for r in workspace.interiors]
+    pts = np.vstack([p, q, *rings])
+    g = nx.Graph()
+    for i in range(len(pts)):
+        for j in range(i + 1, len(pts)):
+            if grown.covers(LineString([pts[i], pts[j]])):
+                g.add_edge(i, j, weight=float(np.linalg.norm(pts[i] - pts[j])))
+    try:
+        idx = nx.shortest_path(g, 0, 1, weight="weight")
+    except (nx.NetworkXNoPath, nx.NodeNotFound):
+        raise InfeasiblePlanError(
+            f"no free path from ({p[0]:.3f}, {p[1]:.3f}) to ({q[0]:.3f}, {q[1]:.3f})") from None
+    return pts[idx]
+
+
+def polyline_length(xy: np.ndarray) -> float:
+    """Arc length of a (K, 2) polyline [m]."""
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+
+
+def build_global_graphs(decomposition: Decomposition, crack_graph: CrackGraph, *,
+                        workspace: Polygon, r: float) -> GlobalGraphs:
+    """Join G_w and G_c into G_aug, contract links into G_sim, make it Eulerian.
+
+    Parameters
+    ----------
+    decomposition : Decomposition
+        Cells and Reeb vertices of A_w.
+    crack_graph : CrackGraph
+        G_c.
+    workspace : shapely.Polygon
+        W, for free-space transit paths.
+    r : float
+        Sensing radius [m]; a critical point of a crack's dilation lies
+        about ``r`` from the crack.
+
+    Returns
+    -------
+    GlobalGraphs
+    """
+    from doublecover.decomposition import sweep_length
+
+    n_w = len(decomposition.reeb_pos)
+    aug = nx.MultiGraph()
+    for i, pos in enumerate(decomposition.reeb_pos):
+        aug.add_node(i, pos=np.asarray(pos, dtype=float), kind="reeb")
+    for i, pos in enumerate(crack_graph.nodes):
+        aug.add_node(n_w + i, pos=np.asarray(pos, dtype=float), kind="crack")
+    next_id = 0
+    for cell in decomposition.cells:
+        geom = np.vstack([decomposition.reeb_pos[cell.left], decomposition.reeb_pos[cell.right]])
+        aug.add_edge(cell.left, cell.right, id=next_id, kind=CELL, cell=cell.id,
+                     length=sweep_length(cell), geometry=geom)
+        next_id += 1
+    for k, e in enumerate(crack_graph.edges):
+        geom = np.vstack([crack_graph.nodes[e.u], crack_graph.nodes[e.v]])
+        aug.add_edge(n_w + e.u, n_w + e.v, id=next_id, kind=CRACK, crack=k,
+                     length=polyline_length(geom), geometry=geom)
+        next_id += 1
+
+    links = _links(decomposition, crack_graph, r=r)
+    for c_node, reeb in links:
+        geom = np.vstack([aug.nodes[c_node]["pos"], aug.nodes[reeb]["pos"]])
+        aug.add_edge(c_node, reeb, id=next_id, kind=LINK, length=polyline_length(geom),
+                     geometry=geom)
+        next_id += 1
+
+    # Contract links: every G_aug node maps to a G_sim representative.
+    uf = nx.utils.UnionFind(list(aug.nodes))
+    for c_node, reeb in links:
+        uf.union(reeb, c_node)
+    node_of: dict[int, int] = {}
+    for group in uf.to_sets():
+        rep = min(group)  # Reeb ids come first, so a linked group is named by its Reeb vertex
+        for n in group:
+            node_of[n] = rep
+    sim = nx.MultiGraph()
+    for n in sorted(set(node_of.values())):
+        sim.add_node(n, **aug.nodes[n])
+    for u, v, data in sorted(aug.edges(data=True), key=lambda t: t[2]["id"]):
+        if data["kind"] != LINK:
+            sim.add_edge(node_of[u], node_of[v], **data)
+    # Isolated vertices (e.g. a Reeb vertex of nothing) carry no work.
+    sim.remove_nodes_from([n for n in list(sim.nodes) if sim.degree(n) == 0])
+    if sim.number_of_edges() == 0:
+        raise InfeasiblePlanError("nothing to cover: no cells and no crack edges")
+
+    bridges = _connect_components(sim, workspace)
+    transits = bridges + _match_odd_vertices(sim, workspace, extra=[(u, v) for u, v, _ in bridges])
+    for u, v, geom in transits:
+        data = dict(id=next_id, kind=TRANSIT, length=polyline_length(geom), geometry=geom)
+        sim.add_edge(u, v, **data)
+        aug.add_edge(u, v, **data)
+        next_id += 1
+
+    if not nx.is_connected(sim) or not nx.is_eulerian(sim):
+        raise InfeasiblePlanError("internal error: G_sim is not connected and Eulerian")
+    return GlobalGraphs(aug=aug, sim=sim, links=tuple(links), node_of=node_of, n_reeb=n_w)
+
+
+def _links(decomposition: Decomposition, crack_graph: CrackGraph, *, r: float
+           ) -> list[tuple[int, int]]:
+    """(crack node, Reeb node) pairs: each crack vertex of V_m and its critical point.
+
+    A Reeb vertex on the boundary of a crack component's dilation (within
+    ``r`` of the component, up to a small tolerance) is the critical point
+    of that component nearest to some vertex of V_m; each vertex of V_m is
+    linked to at most one Reeb vertex (its nearest such), so no two Reeb
+    vertices are merged through one crack vertex.  A crack component with no
+    critical point on its boundary is linked from its V_m vertex nearest to
+    any Reeb vertex, so that the joined graph stays connected where it can.
+    """
+    n_w = len(decomposition.reeb_pos)
+    if n_w == 0 or not crack_graph.edges:
+        return []
+    gc = nx.Graph()
+    gc.add_nodes_from(range(len(crack_graph.nodes)))
+    gc.add_edges_from((e.u, e.v) for e in crack_graph.edges)
+    reeb = np.asarray(decomposition.reeb_pos, dtype=float)
+    reeb_pts = shapely.points(reeb)
+    tol = 1e-3 * r + 1e-6
+    best: dict[int, tuple[float, int]] = {}  # crack node -> (distance, reeb vertex)
+    components = sorted((sorted(c) for c in nx.connected_components(gc)), key=lambda c: c[0])
+    for comp in components:
+        vm = [n for n in comp if n in crack_graph.endpoints] or comp
+        comp_set = set(comp)
+        lines = shapely.multilinestrings(
+            [crack_graph.nodes[[e.u, e.v]] for e in crack_graph.edges if e.u in comp_set])
+        near = np.flatnonzero(shapely.distance(reeb_pts, lines) <= r + tol)
+        vm_xy = crack_graph.nodes[vm]
+        if len(near) == 0:
+            d = np.linalg.norm(vm_xy[:, None, :] - reeb[None, :, :], axis=2)
+            i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+            best[vm[i]] = (float(d[i, j]), int(j))
+            continue
+        for j in near:
+            d = np.linalg.norm(vm_xy - reeb[j], axis=1)
+            i = int(np.argmin(d))
+            if vm[i] not in best or d[i] < best[vm[i]][0]:
+                best[vm[i]] = (float(d[i]), int(j))
+    # One crack node per Reeb vertex as well: keep the nearest.
+    by_reeb: dict[int, tuple[float, int]] = {}
+    for c_node, (d, j) in best.items():
+        if j not in by_reeb or d < by_reeb[j][0]:
+            by_reeb[j] = (d, c_node)
+    return sorted((n_w + c_node, j) for j, (_, c_node) in by_reeb.items())
+
+
+def _connect_components(sim: nx.MultiGraph, workspace: Polygon) -> list[tuple[int, int, np.ndarray]]:
+    """Transit edges joining the components of ``sim`` along a minimum spanning tree."""
+    comps = [sorted(c) for c in nx.connected_components(sim)]
+    if len(comps) <= 1:
+        return []
+    comps.sort(key=lambda c: c[0])
+    pos = [np.array([sim.nodes[n]["pos"] for n in c]) for c in comps]
+    tree = nx.Graph()
+    for i in range(len(comps)):
+        for j in range(i + 1, len(comps)):
+            d = np.linalg.norm(pos[i][:, None, :] - pos[j][None, :, :], axis=2)
+            a, b = np.unravel_index(int(np.argmin(d)), d.shape)
+            tree.add_edge(i, j, weight=float(d[a, b]), pair=(comps[i][a], comps[j][b]))
+    out = []
+    for i, j, data in sorted(nx.minimum_spanning_edges(tree, data=True), key=lambda t: t[:2]):
+        u, v = data["pair"]
+        out.append((u, v, free_path(sim.nodes[u]["pos"], sim.nodes[v]["pos"], workspace)))
+    return out
+
+
+def _match_odd_vertices(sim: nx.MultiGraph, workspace: Polygon,
+                        extra: list[tuple[int, int]] | None = None
+                        ) -> list[tuple[int, int, np.ndarray]]:
+    """Minimum-weight perfect matching of odd vertices on free-space path lengths."""
+    degree = dict(sim.degree())
+    for u, v in extra or []:
+        degree[u] += 1
+        degree[v] += 1
+    odd = sorted(n for n, d in degree.items() if d % 2 == 1)
+    if not odd:
+        return []
+    convex = workspace.equals(workspace.convex_hull)
+    k = nx.Graph()
+    paths: dict[tuple[int, int], np.ndarray] = {}
+    pos = {n: np.asarray(sim.nodes[n]["pos"], dtype=float) for n in odd}
+    for i, u in enumerate(odd):
+        for v in odd[i + 1:]:
+            if convex:
+                w = float(np.linalg.norm(pos[u] - pos[v]))
+            else:
+                paths[(u, v)] = free_path(pos[u], pos[v], workspace)
+                w = polyline_length(paths[(u, v)])
+            k.add_edge(u, v, weight=w)
+    matching = nx.min_weight_matching(k, weight="weight")
+    out = []
+    for u, v in sorted(tuple(sorted(p)) for p in matching):
+        geom = paths.get((u, v))
+        if geom is None:
+            geom = np.vstack([pos[u], pos[v]])
+        out.append((u, v, geom))
+    return out
+
+
+def tour_is_eulerian(sim: nx.MultiGraph, tour: list[tuple[int, int, int]]) -> bool:
+    """True when ``tour`` (a list of (u, v, key)) is a closed walk using every edge once."""
+    if len(tour) != sim.number_of_edges():
+        return False
+    seen = set()
+    for i, (u, v, k) in enumerate(tour):
+        if not sim.has_edge(u, v, k):
+            return False
+        edge_id = sim[u][v][k]["id"]
+        if edge_id in seen:
+            return False
+        seen.add(edge_id)
+        nxt = tour[(i + 1) % len(tour)]
+        if v != nxt[0]:
+            return False
+    return True
+

@@ -1,0 +1,155 @@
+"""Stage 12: metrics (paper V), one module for planners, baselines and benchmarks.
+
+All lengths in metres, times in seconds, coverages as fractions in [0, 1].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiLineString
+
+from doublecover.trajectory import Mode, Plan, RobotPath
+
+#: Resolution at which crack length is sampled for filling coverage [m].
+CRACK_SAMPLE_STEP = 0.002
+
+
+def lower_bounds(*, service_length: float, free_area: float, n_robots: int, r: float,
+                 v_e: float, v_s: float) -> tuple[float, float]:
+    """(path [m], task time [s]) lower bounds of DESIGN stage 12.
+
+    Path: every service edge must be driven, and a path of length L sweeps at
+    most 2 r L + pi r^2 of A_w.  Time: the team's work divided evenly.
+
+    >>> lower_bounds(service_length=1.0, free_area=0.0, n_robots=2, r=0.2, v_e=0.1, v_s=0.05)
+    (1.0, 10.0)
+    """
+    explore = max(0.0, free_area - n_robots * math.pi * r * r) / (2.0 * r)
+    return service_length + explore, (service_length / v_s + explore / v_e) / n_robots
+
+
+def sensor_coverage(robots: tuple[RobotPath, ...], workspace, r: float) -> float:
+    """Area of W covered by the robots' r-footprints, over area(W)."""
+    lines = [LineString(p.xy()) for p in robots if p.segments]
+    if not lines:
+        return 0.0
+    covered = shapely.union_all(shapely.buffer(lines, r, quad_segs=16))
+    return float(covered.intersection(workspace).area / workspace.area)
+
+
+def filling_coverage(robots: tuple[RobotPath, ...], cracks: MultiLineString, tol: float) -> float:
+    """Share of crack length within ``tol`` of some robot's service path.
+
+    Planner level uses ``tol = a`` (robot centre on the simplified path); the
+    crack is sampled every :data:`CRACK_SAMPLE_STEP` and each sample weighted
+    by the crack length it stands for.
+    """
+    service = [s.xy for p in robots for s in p.segments if s.mode is Mode.SERVICE]
+    if not service or cracks.is_empty:
+        return 0.0
+    target = shapely.multilinestrings(service)
+    shapely.prepare(target)
+    total = hit = 0.0
+    for line in cracks.geoms:
+        xy = shapely.get_coordinates(shapely.segmentize(line, CRACK_SAMPLE_STEP))
+        seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+        w = np.zeros(len(xy))
+        w[:-1] += seg / 2
+        w[1:] += seg / 2
+        inside = shapely.dwithin(shapely.points(xy), target, tol * (1 + 1e-9))
+        total += w.sum()
+        hit += w[inside].sum()
+    return float(hit / total) if total > 0 else 0.0
+
+
+def count_crossings(a: np.ndarray, b: np.ndarray) -> int:
+    """Number of places where two polylines meet (points and overlapping pieces)."""
+    if len(a) < 2 or len(b) < 2:
+        return 0
+    inter = LineString(a).intersection(LineString(b))
+    if inter.is_empty:
+        return 0
+    merged = shapely.line_merge(inter) if inter.geom_type in ("MultiLineString",) else inter
+    parts = shapely.get_parts(merged)
+    lines = [p for p in parts if p.geom_type != "Point"]
+    points = [p for p in parts if p.geom_type == "Point"]
+    # A point that lies on an overlapping piece is not a separate crossing.
+    if lines:
+        union = shapely.union_all(lines)
+        points = [p for p in points if not union.buffer(1e-9).contains(p)]
+    return len(lines) + len(points)
+
+
+def conflicts(robots: tuple[RobotPath, ...], *, modes: tuple[Mode, ...] | None = None) -> int:
+    """Crossings between different robots' paths (only segments of ``modes`` if given)."""
+    def parts(p: RobotPath) -> list[np.ndarray]:
+        if modes is None:
+            return [p.xy()] if p.segments else []
+        return [s.xy for s in p.segments if s.mode in modes]
+
+    pieces = [parts(p) for p in robots]
+    total = 0
+    for i in range(len(robots)):
+        for j in range(i + 1, len(robots)):
+            for a in pieces[i]:
+                for b in pieces[j]:
+                    total += count_crossings(a, b)
+    return total
+
+
+def evaluate(plan: Plan, *, service_length: float, free_area: float,
+             timings: Mapping[str, float] | None = None) -> dict[str, Any]:
+    """The ``metrics.json`` body of a plan.
+
+    Parameters
+    ----------
+    plan : Plan
+    service_length : float
+        Length of the simplified service path of G_c [m].
+    free_area : float
+        Area of A_w [m^2].
+    timings : mapping of str to float, optional
+        Planning time per stage [s].
+    """
+    sc = plan.scenario
+    robot = sc.robot
+    n = sc.team.n_robots
+    lengths = [p.length for p in plan.robots]
+    times = [p.duration(robot) for p in plan.robots]
+    lb_path, lb_time = lower_bounds(service_length=service_length, free_area=free_area,
+                                    n_robots=n, r=robot.r, v_e=robot.v_e, v_s=robot.v_s)
+    total = float(sum(lengths))
+    task = float(max(times)) if times else 0.0
+    stage_times = {k: float(v) for k, v in (timings or {}).items()}
+    return {
+        "planner": plan.planner,
+        "scenario": sc.name,
+        "n_robots": n,
+        "seed": plan.seed,
+        "total_path_length_m": total,
+        "task_time_s": task,
+        "sensor_coverage": sensor_coverage(plan.robots, sc.workspace, robot.r),
+        "filling_coverage": filling_coverage(plan.robots, sc.cracks.geometry(), robot.a),
+        "conflicts": conflicts(plan.robots),
+        "conflicts_exploration": conflicts(plan.robots, modes=(Mode.EXPLORE,)),
+        "connection_length_m": float(plan.connection_length),
+        "lower_bound_path_m": lb_path,
+        "lower_bound_time_s": lb_time,
+        "path_to_lower_bound": total / lb_path if lb_path > 0 else math.inf,
+        "time_to_lower_bound": task / lb_time if lb_time > 0 else math.inf,
+        "service_length_m": service_length,
+        "crack_length_m": sc.cracks.length,
+        "free_area_m2": free_area,
+        "planning_time_s": float(sum(stage_times.values())),
+        "planning_time_by_stage": stage_times,
+        "robots": [
+            {"robot": i, "path_length_m": float(lengths[i]), "time_s": float(times[i]),
+             "length_by_mode_m": plan.robots[i].length_by_mode()}
+            for i in range(len(plan.robots))
+        ],
+    }

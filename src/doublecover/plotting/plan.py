@@ -1,0 +1,93 @@
+"""Pictures of plans, like the paper's Fig. 8.
+
+Workspace outline, cracks in thick black, each robot's trajectory in its own
+colour (exploration solid, transit dashed), service segments in red, start
+(star) and end (triangle) markers.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from doublecover.trajectory import Mode, Plan
+
+ROBOT_COLOURS = ("tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown",
+                 "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+
+def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
+              legend: bool = True) -> list[Any]:
+    """Draw ``plan`` on ``ax`` (a new figure's axes if None); return the artists.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import doublecover as dc
+    >>> artists = plot_plan(dc.plan(dc.Scenario.default_demo(), planner="g-mscc"))
+    >>> len(artists) > 0
+    True
+    """
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 6.7))
+    artists: list[Any] = []
+    ws = plan.scenario.workspace
+    x, y = ws.exterior.xy
+    artists += ax.plot(x, y, color="0.3", lw=1.0)
+    for i, pl in enumerate(plan.scenario.cracks.polylines):
+        artists += ax.plot(pl[:, 0], pl[:, 1], color="black", lw=2.6, solid_capstyle="round",
+                           label="crack" if i == 0 else None, zorder=2)
+    for i, path in enumerate(plan.robots):
+        colour = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+        first = True
+        for seg in path.segments:
+            if seg.mode is Mode.SERVICE:
+                continue
+            style = "-" if seg.mode is Mode.EXPLORE else "--"
+            artists += ax.plot(seg.xy[:, 0], seg.xy[:, 1], style, color=colour,
+                               lw=1.1 if seg.mode is Mode.EXPLORE else 0.9, zorder=3,
+                               label=f"robot {i + 1}" if first else None)
+            first = False
+        for seg in path.segments:
+            if seg.mode is Mode.SERVICE:
+                artists += ax.plot(seg.xy[:, 0], seg.xy[:, 1], color="red", lw=1.6, zorder=4)
+        if path.segments:
+            xy = path.xy()
+            artists += ax.plot(*xy[0], marker="*", ms=15, color=colour, mec="black", zorder=6)
+            artists += ax.plot(*xy[-1], marker="^", ms=10, color=colour, mec="black", zorder=6)
+    artists += ax.plot([], [], color="red", lw=1.6, label="service path")
+    ax.set_aspect("equal")
+    minx, miny, maxx, maxy = ws.bounds
+    pad = 0.02 * max(maxx - minx, maxy - miny)
+    ax.set_xlim(minx - pad, maxx + pad)
+    ax.set_ylim(miny - pad, maxy + pad)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    m = plan.metrics
+    if title is None and m:
+        title = (f"{plan.planner}, N = {len(plan.robots)}: "
+                 f"L = {m['total_path_length_m']:.1f} m, T = {m['task_time_s']:.0f} s")
+    if title:
+        ax.set_title(title, fontsize=10)
+    if legend:
+        ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    return artists
+
+
+def save_plan_figure(plan: Plan, path: str | Path, *, dpi: int = 130) -> Path:
+    """Render :func:`plot_plan` to a PNG file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 6.7))
+    plot_plan(plan, ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return Path(path)
+

@@ -1,0 +1,198 @@
+"""Tour realisation (DESIGN stage 7): an Eulerian tour of G_sim as one closed trajectory.
+
+Cell edges become boustrophedon lanes, crack edges service segments (robot
+centre on the simplified path, nozzle on the crack) and transit edges free
+travel.  Where one edge's geometry does not end where the next begins, a
+straight *connection* is inserted; its total length is the tour's measurable
+discontinuity.  For a given edge order, every cell's sweep direction and
+start corner and every crack edge's direction are chosen by an exact cyclic
+dynamic programme that minimises the total joint length.
+
+The result is a :class:`Chain`: work segments (lanes, service edges)
+alternating with joints (hops between lanes, connections, transits), closed
+into a cycle, which :mod:`doublecover.routing.split` cuts into robot paths.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+from shapely.geometry import Polygon
+
+from doublecover.cracks.graph import CrackGraph
+from doublecover.decomposition import Cell, Decomposition
+from doublecover.graphs import CELL, CRACK, TRANSIT, free_path
+from doublecover.scenario import RobotParams
+from doublecover.trajectory import Mode, Segment
+
+#: Joint kinds: a hop between lanes of one cell (part of the sweep), a
+#: connection (a discontinuity the tour forced), a transit (a matching
+#: edge of G_sim, realised as a straight move).
+HOP, CONNECTION, TRANSIT_JOINT = "hop", "connection", "transit"
+
+Tour = Sequence[tuple[int, int, int]]
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A closed trajectory as alternating work segments and joints.
+
+    Attributes
+    ----------
+    works : tuple of Segment
+        Lanes (explore) and crack edges (service), in tour order.
+    joints : tuple of Segment
+        ``joints[k]`` (transit or explore mode, possibly of zero length) goes
+        from the end of ``works[k]`` to the start of ``works[(k + 1) % n]``.
+    joint_kinds : tuple of str
+        ``"hop"``, ``"connection"`` or ``"transit"`` for each joint.
+    """
+
+    works: tuple[Segment, ...]
+    joints: tuple[Segment, ...]
+    joint_kinds: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.works)
+
+    @property
+    def length(self) -> float:
+        """Length of the closed trajectory [m]."""
+        return float(sum(s.length for s in self.works) + sum(s.length for s in self.joints))
+
+    def connection_lengths(self) -> np.ndarray:
+        """(n,) length of each joint that is a connection, 0 for other joints [m]."""
+        return np.array([j.length if k == CONNECTION else 0.0
+                         for j, k in zip(self.joints, self.joint_kinds, strict=True)])
+
+    def durations(self, robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+        """Nominal durations of works and joints, two (n,) arrays [s]."""
+        return (np.array([s.duration(robot) for s in self.works]),
+                np.array([s.duration(robot) for s in self.joints]))
+
+
+@dataclass(frozen=True)
+class _Variant:
+    start: np.ndarray
+    end: np.ndarray
+    works: tuple[Segment, ...]
+    hops: tuple[Segment, ...]  # len(works) - 1 hops inside the item
+
+
+def _cell_variants(cell: Cell, edge_id: int) -> list[_Variant]:
+    """The four boustrophedon sweeps of a cell: direction x start corner."""
+    out = []
+    for reverse in (False, True):
+        lanes = list(cell.lanes[::-1] if reverse else cell.lanes)
+        for start_top in (False, True):
+            works = []
+            for i, lane in enumerate(lanes):
+                down = (i % 2 == 0) == start_top
+                works.append(Segment(Mode.EXPLORE, lane[::-1] if down else lane, edge=edge_id))
+            hops = tuple(Segment(Mode.EXPLORE, np.vstack([a.xy[-1], b.xy[0]]), edge=edge_id)
+                         for a, b in zip(works[:-1], works[1:], strict=True))
+            out.append(_Variant(works[0].xy[0], works[-1].xy[-1], tuple(works), hops))
+    return out
+
+
+def _crack_variants(crack_graph: CrackGraph, k: int, edge_id: int) -> list[_Variant]:
+    e = crack_graph.edges[k]
+    fwd = Segment(Mode.SERVICE, crack_graph.nodes[[e.u, e.v]], crack=e.crack, edge=edge_id)
+    bwd = fwd.reversed()
+    return [_Variant(s.xy[0], s.xy[-1], (s,), ()) for s in (fwd, bwd)]
+
+
+def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition,
+                 crack_graph: CrackGraph, workspace: Polygon | None = None) -> Chain:
+    """Realise an Eulerian tour of G_sim as a closed :class:`Chain`.
+
+    Parameters
+    ----------
+    tour : sequence of (u, v, key)
+        A closed walk of G_sim using every edge once.
+    sim : networkx.MultiGraph
+        G_sim (see :mod:`doublecover.graphs` for its schema).
+    decomposition, crack_graph
+        Where the cell and crack geometries live.
+    workspace : shapely.Polygon, optional
+        When given and not convex, joints follow free paths inside it
+        (the choice of variants still prices them as straight lines).
+
+    Returns
+    -------
+    Chain
+        Every cell's lanes and every crack edge exactly once, with the
+        variant choices that minimise the total joint length.
+    """
+    items: list[list[_Variant]] = []
+    position: list[int] = []  # index in the tour of each work item
+    transit_at: list[int] = []
+    for t, (u, v, key) in enumerate(tour):
+        data = sim[u][v][key]
+        if data["kind"] == TRANSIT:
+            transit_at.append(t)
+            continue
+        if data["kind"] == CELL:
+            items.append(_cell_variants(decomposition.cells[data["cell"]], data["id"]))
+        elif data["kind"] == CRACK:
+            items.append(_crack_variants(crack_graph, data["crack"], data["id"]))
+        else:
+            raise ValueError(f"unexpected edge kind {data['kind']!r} in G_sim")
+        position.append(t)
+    if not items:
+        raise ValueError("the tour has no cell or crack edge")
+    # Item i's joint gap runs (cyclically) from its tour position to the next item's.
+    transit_after = [False] * len(items)
+    for t in transit_at:
+        i = int(np.searchsorted(position, t)) - 1  # -1: before the first item, i.e. the last gap
+        transit_after[i] = True
+    choice = _best_variants(items)
+    works: list[Segment] = []
+    joints: list[Segment] = []
+    kinds: list[str] = []
+    m = len(items)
+    convex = workspace is None or workspace.equals(workspace.convex_hull)
+    for i, (cands, c) in enumerate(zip(items, choice, strict=True)):
+        var = cands[c]
+        for w, h in zip(var.works, (*var.hops, None), strict=True):
+            works.append(w)
+            if h is not None:
+                joints.append(h)
+                kinds.append(HOP)
+        nxt = items[(i + 1) % m][choice[(i + 1) % m]]
+        kind = TRANSIT_JOINT if transit_after[i] else CONNECTION
+        path = (np.vstack([var.end, nxt.start]) if convex
+                else free_path(var.end, nxt.start, workspace))
+        joints.append(Segment(Mode.TRANSIT, path))
+        kinds.append(kind)
+    return Chain(tuple(works), tuple(joints), tuple(kinds))
+
+
+def _best_variants(items: list[list[_Variant]]) -> list[int]:
+    """Exact cyclic Viterbi: variant per item minimising the sum of joint lengths."""
+    m = len(items)
+    starts = [np.array([v.start for v in it]) for it in items]
+    ends = [np.array([v.end for v in it]) for it in items]
+    best_total = np.inf
+    best_choice: list[int] = []
+    for s0 in range(len(items[0])):
+        cost = np.full(len(items[0]), np.inf)
+        cost[s0] = 0.0
+        back: list[np.ndarray] = []
+        for k in range(1, m):
+            d = np.linalg.norm(ends[k - 1][:, None, :] - starts[k][None, :, :], axis=2)
+            tot = cost[:, None] + d
+            back.append(np.argmin(tot, axis=0))
+            cost = tot[back[-1], np.arange(tot.shape[1])]
+        close = cost + np.linalg.norm(ends[m - 1] - starts[0][s0], axis=1)
+        last = int(np.argmin(close))
+        if close[last] < best_total - 1e-12:
+            best_total = float(close[last])
+            choice = [last]
+            for bp in reversed(back):
+                choice.append(int(bp[choice[-1]]))
+            best_choice = choice[::-1]
+    return best_choice

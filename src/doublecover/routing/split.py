@@ -1,0 +1,230 @@
+"""Balanced N-way split of a realised tour (DESIGN stage 9).
+
+The closed :class:`~doublecover.routing.realise.Chain` is cut at N joints
+into N contiguous sub-paths, one per robot; the cut joints are dropped, so a
+cut may fall between two lanes of one cell, between two crack edges, or on a
+connection.  Times are nominal: explore and transit at v_e, service at v_s.
+The cuts minimise ``sum L + alpha * max t_f``.
+
+The search is Frederickson-Hecht-Kim style: starting points put the cuts at
+equal fractions of the tour's time, for many offsets around the cycle, and
+then each cut is moved to its best position between its neighbours (an exact
+1-D minimisation, vectorised) until no move improves the objective.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from doublecover.graphs import free_path
+from doublecover.routing.realise import CONNECTION, Chain
+from doublecover.scenario import RobotParams
+from doublecover.trajectory import Mode, RobotPath, Segment
+
+
+@dataclass(frozen=True)
+class Split:
+    """Cut positions on a chain and the resulting robot paths.
+
+    Attributes
+    ----------
+    cuts : tuple of int
+        Indices of the dropped joints, in cyclic order; robot ``j`` drives
+        ``works[cuts[j] + 1]`` to ``works[cuts[j + 1]]``.
+    robots : tuple of RobotPath
+    objective : float
+        ``sum L + alpha * max t_f`` [m].
+    connection_length : float
+        Length of the connections kept in the robot paths [m].
+    """
+
+    cuts: tuple[int, ...]
+    robots: tuple[RobotPath, ...]
+    objective: float
+    connection_length: float
+
+
+def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float,
+                start_positions: np.ndarray | None = None, workspace=None) -> Split:
+    """Cut ``chain`` into ``n_robots`` time-balanced paths.
+
+    Parameters
+    ----------
+    chain : Chain
+        A realised closed tour with n >= 1 work segments.
+    n_robots : int
+        N >= 1.  With fewer work segments than robots, the extra robots idle.
+    robot : RobotParams
+        Speeds.
+    alpha : float
+        Weight of the makespan [m/s].
+    start_positions : (N, 2) float array [m], optional
+        Where the robots start; sub-paths are then assigned by a minimum-cost
+        matching and each robot gets an approach segment.
+    workspace : shapely.Polygon, optional
+        For free approach paths.
+
+    Returns
+    -------
+    Split
+
+    Examples
+    --------
+    A split always partitions the chain's work segments:
+
+    >>> from doublecover.routing.realise import Chain, HOP
+    >>> lane = lambda x: Segment(Mode.EXPLORE, np.array([[x, 0.0], [x, 1.0]]))
+    >>> works = tuple(lane(0.4 * i) for i in range(6))
+    >>> joints = tuple(Segment(Mode.EXPLORE, np.vstack([a.xy[-1], b.xy[0]]))
+    ...                for a, b in zip(works, works[1:] + works[:1]))
+    >>> s = split_chain(Chain(works, joints, (HOP,) * 6), n_robots=2, robot=RobotParams(), alpha=0.1)
+    >>> sum(len([g for g in p.segments if g.length > 0.5]) for p in s.robots)
+    6
+    """
+    n = len(chain)
+    if n == 0:
+        raise ValueError("cannot split an empty chain")
+    wt, jt = chain.durations(robot)
+    jl = np.array([j.length for j in chain.joints])
+    wl = np.array([w.length for w in chain.works])
+    k = min(n_robots, n)
+    cuts = _best_cuts(wt, jt, wl, jl, k=k, alpha=alpha)
+    paths = [_path(chain, cuts[j], cuts[(j + 1) % k] if k > 1 else cuts[0] + n, n)
+             for j in range(k)]
+    paths += [[] for _ in range(n_robots - k)]
+    if start_positions is not None:
+        paths = _assign_starts(paths, np.asarray(start_positions, float), workspace)
+    robots = tuple(RobotPath(tuple(p)) for p in paths)
+    total = sum(r.length for r in robots)
+    makespan = max(r.duration(robot) for r in robots)
+    conn = chain.connection_lengths()
+    kept = float(conn.sum() - conn[list(cuts)].sum())
+    return Split(tuple(int(c) for c in cuts), robots, float(total + alpha * makespan), kept)
+
+
+def _path(chain: Chain, cut_a: int, cut_b: int, n: int) -> list[Segment]:
+    """Works a+1 .. b and the joints between them (indices modulo n, b > a)."""
+    if cut_b <= cut_a:
+        cut_b += n
+    out: list[Segment] = []
+    for i in range(cut_a + 1, cut_b + 1):
+        out.append(chain.works[i % n])
+        if i < cut_b and chain.joints[i % n].length > 0:
+            out.append(chain.joints[i % n])
+    return out
+
+
+def _best_cuts(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *, k: int,
+               alpha: float) -> list[int]:
+    n = len(wt)
+    total_len = float(wl.sum() + jl.sum())
+    if k == 1:
+        # One robot: drop the joint that saves the most.
+        j = int(np.argmax(jl + alpha * jt))
+        return [j]
+    unit = wt + jt
+    # Tripled cycle so that cut positions in [-n, 2n) index directly (offset n):
+    # S[i + n] = time of units before unrolled unit i.
+    unit3 = np.tile(unit, 3)
+    S = np.concatenate([[0.0], np.cumsum(unit3)])
+    jt3 = np.tile(jt, 3)
+    jl3 = np.tile(jl, 3)
+    T = float(unit.sum())
+
+    def seg_time(a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
+        # Robot from cut a to cut b (a < b <= a + n): works a+1..b, joints a+1..b-1.
+        a_, b_ = np.asarray(a) + n, np.asarray(b) + n
+        return S[b_ + 1] - S[a_ + 1] - jt3[b_]
+
+    def objective(cuts: np.ndarray) -> float:
+        nxt = np.append(cuts[1:], cuts[0] + n)
+        times = seg_time(cuts, nxt)
+        return total_len - float(jl[cuts % n].sum()) + alpha * float(times.max())
+
+    n_starts = min(n, 48)
+    offsets = np.unique(np.concatenate([
+        np.searchsorted(S[n: 2 * n + 1] - S[n], np.linspace(0, T, n_starts, endpoint=False),
+                        side="right") - 1,
+        np.argsort(-(jl + alpha * jt), kind="stable")[: min(n, 8)],
+    ]))
+    best_obj, best = np.inf, None
+    for c0 in offsets:
+        c0 = int(c0) % n
+        targets = S[c0 + n + 1] + T * np.arange(1, k) / k
+        cuts = np.concatenate([[c0], np.searchsorted(S, targets, side="right") - 2 - n])
+        cuts = _make_increasing(cuts, n)
+        if cuts is None:
+            continue
+        cuts = _descend(cuts, seg_time, jl3, alpha, n)
+        obj = objective(cuts)
+        if obj < best_obj - 1e-12:
+            best_obj, best = obj, cuts
+    if best is None:  # pragma: no cover - k <= n always admits one start
+        best = np.arange(k)
+    return sorted(int(c) % n for c in best)
+
+
+def _make_increasing(cuts: np.ndarray, n: int) -> np.ndarray | None:
+    """Strictly increasing cuts within [c0, c0 + n), or None."""
+    out = cuts.astype(int).copy()
+    for j in range(1, len(out)):
+        out[j] = max(out[j], out[j - 1] + 1)
+    if out[-1] >= out[0] + n:
+        return None
+    return out
+
+
+def _descend(cuts: np.ndarray, seg_time, jl3: np.ndarray, alpha: float, n: int) -> np.ndarray:
+    """Move each cut to its best place between its neighbours until nothing improves."""
+    k = len(cuts)
+    cuts = cuts.copy()
+    for _ in range(50):
+        improved = False
+        for j in range(k):
+            prev = cuts[j - 1] - (n if j == 0 else 0)
+            nxt = cuts[j + 1] if j + 1 < k else cuts[0] + n
+            cand = np.arange(prev + 1, nxt)
+            if len(cand) <= 1:
+                continue
+            others = [i for i in range(k) if i not in (j, (j - 1) % k)]
+            fixed = 0.0
+            if others:
+                nx_ = np.append(cuts[1:], cuts[0] + n)
+                fixed = float(seg_time(cuts[others], nx_[others]).max())
+            t_prev = seg_time(np.full(len(cand), prev), cand)
+            t_next = seg_time(cand, np.full(len(cand), nxt))
+            gain = jl3[cand % n]
+            obj = -gain + alpha * np.maximum(np.maximum(t_prev, t_next), fixed)
+            cur = int(np.flatnonzero(cand == cuts[j])[0])
+            best = int(np.argmin(obj))
+            if obj[best] < obj[cur] - 1e-12:
+                cuts[j] = cand[best]
+                improved = True
+        # Keep the first cut in [0, n) so that every index stays in [-n, 2n).
+        cuts = cuts - (cuts[0] // n) * n
+        if not improved:
+            break
+    return cuts
+
+
+def _assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace) -> list[list[Segment]]:
+    """Give each robot the sub-path whose start is cheapest to reach, plus the approach."""
+    firsts = [p[0].xy[0] if p else None for p in paths]
+    cost = np.array([[0.0 if f is None else float(np.linalg.norm(s[:2] - f)) for f in firsts]
+                     for s in starts])
+    rows, cols = linear_sum_assignment(cost)
+    out: list[list[Segment]] = [[] for _ in range(len(starts))]
+    for r, c in zip(rows, cols, strict=True):
+        path = list(paths[c])
+        if path and cost[r, c] > 0:
+            approach = (np.vstack([starts[r][:2], firsts[c]]) if workspace is None
+                        else free_path(starts[r][:2], firsts[c], workspace))
+            path.insert(0, Segment(Mode.TRANSIT, approach))
+        out[r] = path
+    return out
+
+
+__all__ = ["CONNECTION", "Split", "split_chain"]
