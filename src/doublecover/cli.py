@@ -102,6 +102,8 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
         raise InvalidScenarioError(f"cannot read {p}: no such file")
     if p.is_dir():
         raise InvalidScenarioError(f"{p} is a folder, not a crack map")
+    if scale is not None and scale <= 0:
+        raise InvalidScenarioError(f"--scale must be a positive number of metres per pixel, got {scale}")
     robot, team = (RobotParams(), TeamParams()) if config is None else load_config(config)
     ws_poly = None if workspace is None else Scenario.rectangle(*workspace)
     timings: dict[str, float] = {}

@@ -126,12 +126,12 @@ def _best_cuts(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *
         j = int(np.argmax(jl + alpha * jt))
         return [j]
     unit = wt + jt
-    # Tripled cycle so that cut positions in [-n, 2n) index directly (offset n):
-    # S[i + n] = time of units before unrolled unit i.
-    unit3 = np.tile(unit, 3)
+    # The cycle unrolled four times so that cut positions in [-n, 3n) index
+    # directly (offset n): S[i + n] = time of the units before unrolled unit i.
+    unit3 = np.tile(unit, 4)
     S = np.concatenate([[0.0], np.cumsum(unit3)])
-    jt3 = np.tile(jt, 3)
-    jl3 = np.tile(jl, 3)
+    jt3 = np.tile(jt, 4)
+    jl3 = np.tile(jl, 4)
     T = float(unit.sum())
 
     def seg_time(a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
@@ -203,8 +203,8 @@ def _descend(cuts: np.ndarray, seg_time, jl3: np.ndarray, alpha: float, n: int) 
             if obj[best] < obj[cur] - 1e-12:
                 cuts[j] = cand[best]
                 improved = True
-        # Keep the first cut in [0, n) so that every index stays in [-n, 2n).
-        cuts = cuts - (cuts[0] // n) * n
+                # Keep the first cut in [0, n) so that every index stays in [-n, 3n).
+                cuts = cuts - (cuts[0] // n) * n
         if not improved:
             break
     return cuts
