@@ -8,6 +8,10 @@
 
 from __future__ import annotations
 
-from doublecover.cracks.graph import CrackEdge, CrackGraph, build_crack_graph
+from doublecover.cracks.generator import generate_crack_network
+from doublecover.cracks.graph import CrackEdge, CrackGraph, branch_curvature, build_crack_graph
+from doublecover.cracks.io import load_crack_map
+from doublecover.cracks.simplify import min_node_cover
 
-__all__ = ["CrackEdge", "CrackGraph", "build_crack_graph"]
+__all__ = ["CrackEdge", "CrackGraph", "branch_curvature", "build_crack_graph",
+           "generate_crack_network", "load_crack_map", "min_node_cover"]
