@@ -176,7 +176,7 @@ def build_crack_graph(cracks: CrackNetwork, *, a: float, kappa_max: float) -> Cr
         raise InvalidScenarioError(f"filling radius a must be positive, got {a}")
     if not (math.isfinite(kappa_max) and kappa_max > 0):
         raise InvalidScenarioError(f"kappa_max must be positive, got {kappa_max}")
-    if kappa_max * a > KAPPA_A_LIMIT:
+    if kappa_max * a > KAPPA_A_LIMIT * (1 + 1e-12):
         raise InvalidScenarioError(
             f"kappa_max * a = {kappa_max * a:.3f} exceeds {KAPPA_A_LIMIT} (paper IV): the "
             f"a-dilation of a crack with curvature {kappa_max} 1/m is not smooth for a = {a} m")

@@ -1,0 +1,113 @@
+"""Hypothesis strategies for random crack networks, shared by every test module.
+
+- :func:`smooth_polylines`: raw random smooth polylines inside a workspace;
+- :func:`raw_networks`: several such polylines, crossing freely, plus
+  branches that start on a vertex of an earlier polyline;
+- :func:`generated_networks`: the calibrated generator with a drawn seed,
+  density and placement distribution;
+- :func:`crack_networks`: either of the two.
+
+All are fast (tens of milliseconds per example).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Polygon, box
+
+from doublecover.cracks.generator import DATASET_SIGMA, generate_crack_network
+from doublecover.scenario import PAPER_WORKSPACE, CrackNetwork
+
+WORKSPACE: Polygon = box(0.0, 0.0, *PAPER_WORKSPACE)
+
+
+def _clip_walk(xy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    inside = np.all((xy >= lo) & (xy <= hi), axis=1)
+    stop = len(xy) if inside.all() else int(np.argmin(inside))
+    return xy[:stop]
+
+
+@st.composite
+def smooth_polylines(draw: st.DrawFn, workspace: Polygon = WORKSPACE, *,
+                     kappa_max: float = 7.0, start: np.ndarray | None = None) -> np.ndarray:
+    """One smooth polyline (K >= 3, 2) [m] inside ``workspace``'s bounds inset by 5 cm."""
+    minx, miny, maxx, maxy = workspace.bounds
+    lo, hi = np.array([minx + 0.05, miny + 0.05]), np.array([maxx - 0.05, maxy - 0.05])
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    p0 = rng.uniform(lo, hi) if start is None else np.asarray(start, float)
+    n = draw(st.integers(4, 60))
+    step = draw(st.floats(0.01, 0.08))
+    turn = np.clip(rng.normal(0, 0.5 * kappa_max * step, n), -kappa_max * step, kappa_max * step)
+    turn[0] = 0.0
+    theta = rng.uniform(0, 2 * math.pi) + np.cumsum(turn)
+    xy = p0 + np.concatenate(([[0.0, 0.0]], np.cumsum(
+        step * np.column_stack((np.cos(theta), np.sin(theta))), axis=0)))
+    xy = _clip_walk(xy, lo, hi)
+    if len(xy) < 3:
+        xy = np.array([p0, p0 + [0.03, 0.01], p0 + [0.06, 0.0]])
+        xy = np.clip(xy, lo, hi)
+    return xy
+
+
+@st.composite
+def raw_networks(draw: st.DrawFn, workspace: Polygon = WORKSPACE,
+                 max_cracks: int = 5) -> CrackNetwork:
+    """Random smooth polylines that cross, plus children starting on earlier ones."""
+    n = draw(st.integers(1, max_cracks))
+    cracks: list[np.ndarray] = []
+    for _ in range(n):
+        if cracks and draw(st.booleans()):
+            parent = cracks[draw(st.integers(0, len(cracks) - 1))]
+            if len(parent) >= 3:
+                k = draw(st.integers(1, len(parent) - 2))
+                child = draw(smooth_polylines(workspace, start=parent[k]))
+                # Leave the parent at an angle so the child cannot run along it.
+                d = parent[k + 1] - parent[k - 1]
+                c = child[1] - child[0]
+                cos = float(d @ c) / (np.linalg.norm(d) * np.linalg.norm(c))
+                if abs(cos) < 0.9 and not any(_overlaps(child, c) for c in cracks):
+                    cracks.append(child)
+                continue
+        cand = draw(smooth_polylines(workspace))
+        if not any(_overlaps(cand, c) for c in cracks):
+            cracks.append(cand)
+    return CrackNetwork(tuple(cracks))
+
+
+def _overlaps(p: np.ndarray, q: np.ndarray) -> bool:
+    inter = LineString(p).intersection(LineString(q))
+    return bool(inter.length > 0)
+
+
+@st.composite
+def generated_networks(draw: st.DrawFn, workspace: Polygon = WORKSPACE) -> CrackNetwork:
+    """The calibrated generator, uniform or Gaussian placement, density 35-100."""
+    dist = draw(st.sampled_from(["uniform", "gaussian"]))
+    sigma = DATASET_SIGMA[draw(st.sampled_from(sorted(DATASET_SIGMA)))]
+    return generate_crack_network(
+        workspace, density=draw(st.floats(35.0, 100.0)), distribution=dist,
+        rng=draw(st.integers(0, 2**32 - 1)), sigma=sigma)
+
+
+def crack_networks(workspace: Polygon = WORKSPACE) -> st.SearchStrategy[CrackNetwork]:
+    """Raw random polylines or generated maps."""
+    return st.one_of(raw_networks(workspace), generated_networks(workspace))
+
+
+@st.composite
+def small_polylines(draw: st.DrawFn, max_points: int = 9) -> np.ndarray:
+    """Short random (possibly jagged, possibly closed) polylines for exact checks."""
+    k = draw(st.integers(2, max_points))
+    pts = draw(st.lists(st.tuples(st.integers(-20, 20), st.integers(-20, 20)),
+                        min_size=k, max_size=k))
+    xy = np.array(pts, dtype=float) / 10.0
+    keep = np.ones(len(xy), bool)
+    keep[1:] = np.any(np.diff(xy, axis=0) != 0, axis=1)
+    xy = xy[keep]
+    if len(xy) < 2:
+        xy = np.array([[0.0, 0.0], [1.0, 0.0]])
+    return xy

@@ -1,0 +1,204 @@
+"""Invariants of the min-# simplification and of the crack graph G_c."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString
+from tests.strategies import crack_networks, small_polylines, smooth_polylines
+
+from doublecover.cracks.graph import SAFETY, branch_curvature, build_crack_graph
+from doublecover.cracks.simplify import min_node_cover, shortcut_is_valid
+from doublecover.errors import InvalidScenarioError
+from doublecover.scenario import CrackNetwork
+
+A = 0.069
+KAPPA = 8.0
+
+
+def brute_force_min_nodes(xy: np.ndarray, tol: float) -> int:
+    """Fewest nodes of a valid simplification, by enumerating vertex subsets."""
+    k = len(xy)
+    for m in range(k - 1):
+        for sub in itertools.combinations(range(1, k - 1), m):
+            idx = (0, *sub, k - 1)
+            if all(shortcut_is_valid(xy, idx[t], idx[t + 1], tol) for t in range(len(idx) - 1)):
+                return len(idx)
+    return k
+
+
+def _hausdorff_ok(xy: np.ndarray, idx: np.ndarray, tol: float) -> None:
+    for i, j in itertools.pairwise(idx.tolist()):
+        seg = LineString([xy[i], xy[j]]) if not np.array_equal(xy[i], xy[j]) else None
+        piece = xy[i:j + 1]
+        if seg is None:
+            assert np.hypot(*(piece - xy[i]).T).max() <= tol
+            continue
+        assert LineString(piece).hausdorff_distance(seg) <= tol * (1 + 1e-9)
+
+
+@settings(max_examples=150, deadline=None)
+@given(xy=small_polylines(), tol=st.floats(0.05, 1.5))
+def test_min_node_cover_is_optimal(xy: np.ndarray, tol: float) -> None:
+    idx = min_node_cover(xy, tol)
+    assert idx[0] == 0 and idx[-1] == len(xy) - 1 and np.all(np.diff(idx) > 0)
+    assert all(shortcut_is_valid(xy, i, j, tol) for i, j in itertools.pairwise(idx.tolist()))
+    assert len(idx) == brute_force_min_nodes(xy, tol)
+
+
+@settings(max_examples=40, deadline=None)
+@given(xy=smooth_polylines(), tol=st.floats(0.01, 0.2))
+def test_min_node_cover_hausdorff(xy: np.ndarray, tol: float) -> None:
+    idx = min_node_cover(xy, tol)
+    _hausdorff_ok(xy, idx, tol)
+
+
+def test_min_node_cover_straight_and_closed() -> None:
+    line = np.column_stack((np.linspace(0, 1, 50), np.zeros(50)))
+    assert min_node_cover(line, 0.01).tolist() == [0, 49]
+    t = np.linspace(0, 2 * np.pi, 41)
+    circle = np.column_stack((np.cos(t), np.sin(t)))
+    idx = min_node_cover(circle, 0.05)
+    _hausdorff_ok(circle, idx, 0.05)
+    # A chord of a unit circle with sagitta <= 0.05 spans ~0.64 rad: >= 10 edges.
+    assert len(idx) - 1 >= 10
+
+
+def test_min_node_cover_pixel_polyline_is_fast() -> None:
+    import time
+
+    t = np.linspace(0, 6, 2000)
+    xy = np.round(np.column_stack((300 * t, 200 * np.sin(t)))) * 0.00154
+    start = time.perf_counter()
+    idx = min_node_cover(xy, A)
+    assert time.perf_counter() - start < 2.0
+    _hausdorff_ok(xy, idx, A)
+
+
+def _check_graph(net: CrackNetwork, g) -> None:  # noqa: ANN001
+    deg = g.degrees()
+    # Intervals: start/end at their nodes, partition each branch (length kept).
+    per_branch: dict[int, float] = {}
+    for e in g.edges:
+        assert np.allclose(e.crack[0], g.nodes[e.u]) and np.allclose(e.crack[-1], g.nodes[e.v])
+        per_branch[e.branch] = per_branch.get(e.branch, 0.0) + e.crack_length
+        seg = g.segment(e)
+        d = shapely.distance(seg, shapely.points(e.crack))
+        assert d.max() <= A, "crack vertex farther than a from its service segment"
+        if seg.length > 0:
+            assert LineString(e.crack).hausdorff_distance(seg) <= A
+    for bi, b in enumerate(g.branches):
+        blen = float(np.hypot(*np.diff(b, axis=0).T).sum())
+        assert per_branch[bi] == pytest.approx(blen, rel=1e-12, abs=1e-12)
+    assert g.crack_length == pytest.approx(net.length, rel=1e-9)
+    # Every crack point lies in some edge's interval.
+    intervals = shapely.union_all([LineString(e.crack) for e in g.edges]).buffer(1e-7)
+    for pl in net.polylines:
+        assert shapely.contains_xy(intervals, pl[:, 0], pl[:, 1]).all()
+    # V_m: branch ends and junctions, and every other node has degree 2.
+    vm = set(g.endpoints)
+    assert vm == {i for i in range(len(g.nodes))
+                  if any(np.array_equal(g.nodes[i], b[0]) or np.array_equal(g.nodes[i], b[-1])
+                         for b in g.branches)}
+    for i in range(len(g.nodes)):
+        if i not in vm:
+            assert deg[i] == 2
+    assert all(deg[i] != 2 or _is_loop_node(g, i) for i in vm)
+
+
+def _is_loop_node(g, i: int) -> bool:  # noqa: ANN001
+    return any(np.allclose(b[0], g.nodes[i]) and np.allclose(b[-1], g.nodes[i]) for b in g.branches)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(net=crack_networks())
+def test_graph_invariants_random(net: CrackNetwork) -> None:
+    g = build_crack_graph(net, a=A, kappa_max=KAPPA)
+    _check_graph(net, g)
+    again = build_crack_graph(net, a=A, kappa_max=KAPPA)
+    assert np.array_equal(g.nodes, again.nodes)
+    assert [(e.u, e.v) for e in g.edges] == [(e.u, e.v) for e in again.edges]
+
+
+def test_crossing_becomes_degree_four_junction() -> None:
+    net = CrackNetwork.from_lists([[(0, 1), (2, 1)], [(1, 0), (1, 2)]])
+    g = build_crack_graph(net, a=A, kappa_max=KAPPA)
+    _check_graph(net, g)
+    deg = g.degrees()
+    centre = [i for i in g.endpoints if np.allclose(g.nodes[i], (1, 1))]
+    assert len(centre) == 1 and deg[centre[0]] == 4
+    assert sorted(deg[list(g.endpoints)].tolist()) == [1, 1, 1, 1, 4]
+    assert len(g.branches) == 4
+
+
+def test_t_junction_and_degree2_chain_merge() -> None:
+    # Two collinear pieces meeting end to end merge into one branch; the
+    # third crack ends on the first one's interior (a T).
+    net = CrackNetwork.from_lists([[(0, 0), (1, 0)], [(1, 0), (2, 0)], [(0.5, 0), (0.5, 1)]])
+    g = build_crack_graph(net, a=A, kappa_max=KAPPA)
+    _check_graph(net, g)
+    assert len(g.branches) == 3
+    assert sorted(g.degrees()[list(g.endpoints)].tolist()) == [1, 1, 1, 3]
+
+
+def test_closed_loop_is_rooted_deterministically() -> None:
+    t = np.linspace(0, 2 * np.pi, 60)
+    ring = np.column_stack((2 + 0.5 * np.cos(t), 2 + 0.5 * np.sin(t)))
+    ring[-1] = ring[0]
+    g1 = build_crack_graph(CrackNetwork((ring,)), a=A, kappa_max=KAPPA)
+    rolled = np.roll(ring[:-1], 17, axis=0)[::-1]
+    g2 = build_crack_graph(CrackNetwork((np.vstack((rolled, rolled[:1])),)), a=A,
+                           kappa_max=KAPPA)
+    assert len(g1.branches) == 1 and len(g1.endpoints) == 1
+    assert np.allclose(g1.branches[0][0], g1.branches[0][-1])
+    assert np.array_equal(g1.nodes[list(g1.endpoints)], g2.nodes[list(g2.endpoints)])
+    assert g1.degrees()[next(iter(g1.endpoints))] == 2
+    _check_graph(CrackNetwork((ring,)), g1)
+
+
+def test_self_overlap_rejected() -> None:
+    back = CrackNetwork.from_lists([[(0, 0), (2, 0), (1, 0), (1, 1)]])
+    with pytest.raises(InvalidScenarioError, match=r"crack 0 overlaps itself near \(1\.000"):
+        build_crack_graph(back, a=A, kappa_max=KAPPA)
+    two = CrackNetwork.from_lists([[(0, 0), (2, 0)], [(1, 1), (1, 0.5)], [(1.5, 0), (3, 0)]])
+    with pytest.raises(InvalidScenarioError, match=r"cracks 0 and 2 overlap collinearly"):
+        build_crack_graph(two, a=A, kappa_max=KAPPA)
+
+
+def test_kappa_a_limit() -> None:
+    net = CrackNetwork.from_lists([[(0, 0), (1, 0)]])
+    with pytest.raises(InvalidScenarioError, match="exceeds 0.6"):
+        build_crack_graph(net, a=0.1, kappa_max=6.1)
+    build_crack_graph(net, a=0.1, kappa_max=6.0)  # exactly at the limit is allowed
+    with pytest.raises(InvalidScenarioError):
+        build_crack_graph(net, a=-0.1, kappa_max=1.0)
+
+
+def test_curvature_violations() -> None:
+    t = np.linspace(0, np.pi, 300)
+    tight = np.column_stack((1 + 0.1 * np.cos(t), 1 + 0.1 * np.sin(t)))  # kappa = 10
+    wide = np.column_stack((3 + 0.5 * np.cos(t), 1 + 0.5 * np.sin(t)))  # kappa = 2
+    g = build_crack_graph(CrackNetwork((tight, wide)), a=A, kappa_max=KAPPA)
+    flagged = {tuple(np.round(g.branches[i][0], 3)) for i in g.curvature_violations}
+    assert flagged == {tuple(np.round(tight[-1], 3))} or flagged == {tuple(np.round(tight[0], 3))}
+    assert branch_curvature(tight, A) == pytest.approx(10.0, rel=0.02)
+    # One-pixel noise on a straight skeleton does not trip the estimate.
+    rng = np.random.default_rng(0)
+    px = 0.00154
+    x = np.arange(0, 1, px)
+    noisy = np.column_stack((x, 1 + np.round(rng.normal(0, 0.7, len(x))) * px))
+    assert branch_curvature(noisy, A) < 0.5 * KAPPA
+
+
+def test_safety_factor_keeps_buffer_check() -> None:
+    assert 0 < SAFETY < 1e-3
+    xy = np.column_stack((np.linspace(0, 1, 11), [0, A, 0, A, 0, A, 0, A, 0, A, 0]))
+    g = build_crack_graph(CrackNetwork((xy,)), a=A, kappa_max=KAPPA)
+    for e in g.edges:
+        cover = g.segment(e).buffer(A, quad_segs=64)
+        assert cover.buffer(1e-12).contains(LineString(e.crack))
