@@ -1,0 +1,366 @@
+"""The paper's two other baselines (Sec. V): S-mSCC and mGreedy.
+
+Both have the :data:`~doublecover.routing.Planner` signature and use the same
+lanes, service segments, free paths and metrics as HCMR and G-mSCC, so the
+benchmark compares routing and nothing else.
+
+S-mSCC (paper ref. [4] partition + ref. [9] SCC)
+------------------------------------------------
+The workspace W is cut into N **equal-area vertical strips** (slices
+parallel to the lanes; strip borders found by bisection on x, so the areas
+are equal for any polygon, not only rectangles).  Robot i owns strip i, left
+to right.  Each crack polyline is clipped at the strip borders and each
+piece goes to the strip that holds it.  Inside each strip the same stages
+as :func:`doublecover.pipeline.prepare` are run on the strip alone (crack
+graph of its pieces, boustrophedon decomposition of the strip minus its own
+A_c, G_aug / G_sim), and SCC's unregulated Hierholzer tour of that G_sim is
+realised and opened at its most expensive joint: one closed region, one
+robot, no travel outside it.
+
+Why strips rather than an area clustering of Reeb cells: Reeb cells are
+indivisible and of very unequal area, so no clustering of them gives N
+*equal* areas, which is what ref. [4] asks for; strips give exactly equal
+areas, are disjoint by construction, and their borders are slice lines, so
+each strip is itself a boustrophedon-decomposable region whose lanes are the
+lanes a single-robot SCC would drive there.  Why re-prepare each region
+instead of partitioning the global problem's cells and crack edges: global
+cells straddle the strip borders and would have to be cut and re-laned
+anyway, and the region's own A_c (sensed by its own crack service) is what
+the robot working alone there actually sees.
+
+mGreedy (paper ref. [9]'s Greedy, extended to N robots)
+-------------------------------------------------------
+Work units are every boustrophedon lane of every cell of the global
+decomposition and every crack edge of G_c; each can be driven in either
+direction.  Robots start at N spread-out unit ends: the end nearest W's
+lower-left corner, then repeatedly the end farthest from the starts chosen
+so far (or at the scenario's start poses when given).  Then, until no unit
+is left, the robot whose clock is lowest (ties: lowest index) takes the
+remaining unit with the nearest end (Euclidean distance from its position;
+exact ties broken by the seeded ``rng``), drives there in transit mode along
+a free path, performs the unit (lane at v_e, crack edge at v_s) and ends at
+the unit's other end.  There is no look-ahead and no return to a depot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.optimize import linear_sum_assignment
+from shapely.geometry import LineString, MultiPolygon, Polygon, box
+
+from doublecover.cracks.graph import CrackGraph, build_crack_graph
+from doublecover.decomposition import Decomposition, decompose
+from doublecover.graphs import CELL, CRACK, GlobalGraphs, build_global_graphs, free_path
+from doublecover.routing import PlanningProblem, RoutingResult
+from doublecover.routing.realise import realise_tour
+from doublecover.routing.split import split_chain
+from doublecover.routing.tours import scc_tour
+from doublecover.scenario import RobotParams
+from doublecover.trajectory import Mode, RobotPath, Segment
+
+__all__ = ["Region", "equal_area_strips", "plan_mgreedy", "plan_smscc", "region_problem"]
+
+#: Relative area tolerance of the strip bisection.
+AREA_RTOL = 1e-9
+#: Crack pieces shorter than this after clipping are dropped [m]; the
+#: neighbouring strip's piece ends at the same point, so nothing is lost.
+MIN_PIECE = 1e-7
+
+
+# --------------------------------------------------------------------- S-mSCC
+
+def equal_area_strips(workspace: Polygon, n: int) -> tuple[Polygon | MultiPolygon, ...]:
+    """Cut ``workspace`` into ``n`` vertical strips of equal area.
+
+    Parameters
+    ----------
+    workspace : shapely.Polygon
+        W [m].
+    n : int
+        Number of strips, >= 1.
+
+    Returns
+    -------
+    tuple of shapely geometry
+        Left to right; pairwise disjoint interiors, union W, each of area
+        ``area(W) / n`` up to :data:`AREA_RTOL`.  A strip of a non-convex W
+        may be a MultiPolygon.
+
+    Examples
+    --------
+    >>> [round(s.area, 6) for s in equal_area_strips(box(0, 0, 4.7, 4.5), 3)]
+    [7.05, 7.05, 7.05]
+    """
+    if n < 1:
+        raise ValueError(f"need at least one strip, got {n}")
+    x0, y0, x1, y1 = workspace.bounds
+    total = workspace.area
+    pad = 1.0 + (y1 - y0)
+
+    def left_area(x: float) -> float:
+        return float(workspace.intersection(box(x0 - 1.0, y0 - pad, x, y1 + pad)).area)
+
+    cuts = [x0]
+    for k in range(1, n):
+        target = total * k / n
+        lo, hi = cuts[-1], x1
+        # Bisection: left_area is monotone; 60 halvings reach float resolution.
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if left_area(mid) < target:
+                lo = mid
+            else:
+                hi = mid
+            if abs(left_area(hi) - target) <= AREA_RTOL * total:
+                break
+        cuts.append(hi)
+    cuts.append(x1)
+    strips = []
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        part = workspace.intersection(box(a, y0 - pad, b, y1 + pad))
+        polys = [p for p in shapely.get_parts(part) if isinstance(p, Polygon) and p.area > 0]
+        strips.append(polys[0] if len(polys) == 1 else MultiPolygon(polys))
+    return tuple(strips)
+
+
+@dataclass(frozen=True)
+class Region:
+    """One connected piece of an S-mSCC strip, prepared like a whole problem.
+
+    Attributes
+    ----------
+    polygon : shapely.Polygon
+        The piece [m].
+    crack_graph : CrackGraph
+        G_c of the crack pieces inside it (possibly empty).
+    decomposition : Decomposition
+    graphs : GlobalGraphs
+    """
+
+    polygon: Polygon
+    crack_graph: CrackGraph
+    decomposition: Decomposition
+    graphs: GlobalGraphs
+
+
+def _empty_crack_graph() -> CrackGraph:
+    return CrackGraph(nodes=np.zeros((0, 2)), edges=(), endpoints=frozenset(), branches=())
+
+
+def clip_cracks(polylines: Sequence[np.ndarray], region: Polygon) -> list[np.ndarray]:
+    """The parts of ``polylines`` inside ``region`` as (K, 2) arrays [m]."""
+    out: list[np.ndarray] = []
+    for pl in polylines:
+        inter = LineString(pl).intersection(region)
+        for part in shapely.get_parts(shapely.line_merge(inter) if inter.geom_type
+                                      == "MultiLineString" else inter):
+            if isinstance(part, LineString) and part.length > MIN_PIECE:
+                out.append(np.asarray(part.coords, dtype=float))
+    return out
+
+
+def region_problem(polygon: Polygon, polylines: Sequence[np.ndarray], *,
+                   robot: RobotParams) -> Region:
+    """Stages 2-6 of :func:`doublecover.pipeline.prepare` on one region alone."""
+    from doublecover.scenario import CrackNetwork
+
+    pieces = clip_cracks(polylines, polygon)
+    cg = (build_crack_graph(CrackNetwork(tuple(pieces)), a=robot.a, kappa_max=robot.kappa_max)
+          if pieces else _empty_crack_graph())
+    lines = [cg.nodes[[e.u, e.v]] for e in cg.edges]
+    dec = decompose(polygon, lines, r=robot.r)
+    graphs = build_global_graphs(dec, cg, workspace=polygon, r=robot.r)
+    return Region(polygon, cg, dec, graphs)
+
+
+def _region_path(region: Region, *, robot: RobotParams, alpha: float
+                 ) -> tuple[list[Segment], float]:
+    """SCC in one region: the Hierholzer tour, realised, opened at its best joint."""
+    sim = region.graphs.sim
+    chain = realise_tour(scc_tour(sim), sim, decomposition=region.decomposition,
+                         crack_graph=region.crack_graph, workspace=region.polygon)
+    split = split_chain(chain, n_robots=1, robot=robot, alpha=alpha, workspace=region.polygon)
+    return list(split.robots[0].segments), split.connection_length
+
+
+def plan_smscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingResult:
+    """S-mSCC: N equal-area strips, SCC inside each (see the module docstring).
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        Only its scenario (workspace, raw cracks, robot, team, start poses)
+        is used: every region is prepared afresh.
+    rng : numpy.random.Generator
+        Unused (SCC is deterministic); kept for the planner signature.
+
+    Returns
+    -------
+    RoutingResult
+        Robot i sweeps strip i (left to right unless start poses reassign
+        them); ``info`` lists the strip bounds and areas.
+    """
+    sc = problem.scenario
+    n = sc.team.n_robots
+    strips = equal_area_strips(sc.workspace, n)
+    paths: list[list[Segment]] = []
+    conn = 0.0
+    for strip in strips:
+        segs: list[Segment] = []
+        parts = sorted(shapely.get_parts(strip), key=lambda p: p.bounds[0])
+        for part in parts:
+            region = region_problem(part, sc.cracks.polylines, robot=sc.robot)
+            if region.graphs.sim.number_of_edges() == 0:
+                continue
+            piece, c = _region_path(region, robot=sc.robot, alpha=sc.team.alpha)
+            conn += c
+            if segs and piece:
+                # Pieces of one strip of a non-convex W: travel between them.
+                hop = free_path(segs[-1].xy[-1], piece[0].xy[0], sc.workspace)
+                if len(hop) >= 2 and np.linalg.norm(hop[-1] - hop[0]) > 0:
+                    segs.append(Segment(Mode.TRANSIT, hop))
+                    conn += segs[-1].length
+            segs += piece
+        paths.append(segs)
+    starts = problem.start_positions()
+    if starts is not None:
+        paths = attach_starts(paths, starts, sc.workspace)
+    return RoutingResult(
+        tuple(RobotPath(tuple(p)) for p in paths), float(conn),
+        info={"regions": "equal-area vertical strips",
+              "region_bounds": [[float(v) for v in s.bounds] for s in strips],
+              "region_areas_m2": [float(s.area) for s in strips]})
+
+
+def attach_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Polygon
+                  ) -> list[list[Segment]]:
+    """Give each robot (start pose) the path cheapest to reach, plus the approach."""
+    firsts = [p[0].xy[0] if p else None for p in paths]
+    cost = np.array([[0.0 if f is None else float(np.linalg.norm(s[:2] - f)) for f in firsts]
+                     for s in starts])
+    rows, cols = linear_sum_assignment(cost)
+    out: list[list[Segment]] = [[] for _ in range(len(starts))]
+    for r, c in zip(rows, cols, strict=True):
+        path = list(paths[c])
+        f = firsts[c]
+        if path and f is not None and cost[r, c] > 0:
+            path.insert(0, Segment(Mode.TRANSIT, free_path(starts[r][:2], f, workspace)))
+        out[r] = path
+    return out
+
+
+# -------------------------------------------------------------------- mGreedy
+
+@dataclass(frozen=True)
+class _Units:
+    """Work units of mGreedy: lanes and crack edges, each drivable both ways."""
+
+    a: np.ndarray          # (U, 2) one end [m]
+    b: np.ndarray          # (U, 2) the other end [m]
+    segments: tuple[Segment, ...]  # driven from a to b
+    cell: np.ndarray       # (U,) cell id for lanes, -1 for crack edges
+    lane: np.ndarray       # (U,) lane index within its cell, -1 for crack edges
+
+
+def _units(problem: PlanningProblem) -> _Units:
+    sim = problem.graphs.sim
+    cell_edge = {d["cell"]: d["id"] for _, _, d in sim.edges(data=True) if d["kind"] == CELL}
+    crack_edge = {d["crack"]: d["id"] for _, _, d in sim.edges(data=True) if d["kind"] == CRACK}
+    segs: list[Segment] = []
+    cell: list[int] = []
+    lane: list[int] = []
+    for c in problem.decomposition.cells:
+        for i, ln in enumerate(c.lanes):
+            segs.append(Segment(Mode.EXPLORE, np.asarray(ln, float), edge=cell_edge.get(c.id)))
+            cell.append(c.id)
+            lane.append(i)
+    cg = problem.crack_graph
+    for k, e in enumerate(cg.edges):
+        segs.append(Segment(Mode.SERVICE, cg.nodes[[e.u, e.v]], crack=e.crack,
+                            edge=crack_edge.get(k)))
+        cell.append(-1)
+        lane.append(-1)
+    a = np.array([s.xy[0] for s in segs], dtype=float).reshape(-1, 2)
+    b = np.array([s.xy[-1] for s in segs], dtype=float).reshape(-1, 2)
+    return _Units(a, b, tuple(segs), np.array(cell, int), np.array(lane, int))
+
+
+def _spread_starts(units: _Units, n: int, corner: np.ndarray) -> np.ndarray:
+    """N unit ends: nearest to ``corner``, then farthest-point sampling."""
+    ends = np.vstack([units.a, units.b])
+    chosen = [ends[int(np.argmin(np.linalg.norm(ends - corner, axis=1)))]]
+    dmin = np.linalg.norm(ends - chosen[0], axis=1)
+    for _ in range(1, n):
+        nxt = ends[int(np.argmax(dmin))]
+        chosen.append(nxt)
+        dmin = np.minimum(dmin, np.linalg.norm(ends - nxt, axis=1))
+    return np.array(chosen)
+
+
+def plan_mgreedy(problem: PlanningProblem, rng: np.random.Generator) -> RoutingResult:
+    """mGreedy: the least-busy robot takes the nearest unserved unit (module docstring).
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+    rng : numpy.random.Generator
+        Breaks exact distance ties; same seed, same plan.
+
+    Returns
+    -------
+    RoutingResult
+        ``connection_length`` is the transit between units that are not
+        consecutive lanes of one cell (those moves are the sweep's own hops).
+    """
+    sc = problem.scenario
+    robot, n = sc.robot, sc.team.n_robots
+    units = _units(problem)
+    u_count = len(units.segments)
+    starts = problem.start_positions()
+    given_starts = starts is not None
+    if starts is None:
+        corner = np.array(sc.workspace.bounds[:2], dtype=float)
+        starts = _spread_starts(units, n, corner)
+    pos = np.array(starts, dtype=float)[:, :2].copy()
+    clock = np.zeros(n)
+    last = [-1] * n  # unit each robot did last
+    paths: list[list[Segment]] = [[] for _ in range(n)]
+    alive = np.ones(u_count, dtype=bool)
+    convex = sc.workspace.equals(sc.workspace.convex_hull)
+    conn = 0.0
+    for _ in range(u_count):
+        i = int(np.argmin(clock))
+        idx = np.flatnonzero(alive)
+        da = np.linalg.norm(units.a[idx] - pos[i], axis=1)
+        db = np.linalg.norm(units.b[idx] - pos[i], axis=1)
+        d = np.minimum(da, db)
+        best = float(d.min())
+        ties = idx[d <= best + 1e-12 * max(1.0, best)]
+        j = int(ties[0] if len(ties) == 1 else rng.choice(ties))
+        k = int(np.flatnonzero(idx == j)[0])
+        work = units.segments[j] if da[k] <= db[k] else units.segments[j].reversed()
+        entry = work.xy[0]
+        if np.linalg.norm(entry - pos[i]) > 0 and (paths[i] or given_starts):
+            xy = np.vstack([pos[i], entry]) if convex else free_path(pos[i], entry, sc.workspace)
+            move = Segment(Mode.TRANSIT, xy)
+            paths[i].append(move)
+            clock[i] += move.duration(robot)
+            p = last[i]
+            hop = (p >= 0 and units.cell[p] >= 0 and units.cell[p] == units.cell[j]
+                   and abs(int(units.lane[p]) - int(units.lane[j])) == 1)
+            if not hop:
+                conn += move.length
+        paths[i].append(work)
+        clock[i] += work.duration(robot)
+        pos[i] = work.xy[-1]
+        last[i] = j
+        alive[j] = False
+    return RoutingResult(tuple(RobotPath(tuple(p)) for p in paths), float(conn),
+                         info={"n_units": u_count,
+                               "n_lanes": int((units.cell >= 0).sum()),
+                               "n_crack_edges": int((units.cell < 0).sum()),
+                               "starts": np.round(np.asarray(starts)[:, :2], 9).tolist()})
