@@ -48,6 +48,17 @@ crack extends ~1 m from its seed).  The number of primary cracks per label
 (:data:`PRIMARY_CRACKS`) follows the free-end counts E (a primary crack has
 two free ends, a child one); children are rare (:data:`CHILD_RATE`), as the
 junctions of the real maps come mostly from crossings.
+
+Achieved (6 seeds, same pipeline): uniform 100: L 14.97, C 7.7, J 6.5,
+E 23.8, spread 0.21; uniform 65: C 4.0, J 1.0, E 9.2; gaussian 100 (sigma
+label 10): L 8.90, C 2.5, J 13.7, E 16.8, spread 0.11; gaussian 65: J 4.8,
+E 9.8.  Lengths match exactly; ends within 1.3x; the Gaussian maps' dense
+centre (22 junctions at 100) is under-reproduced (~14) and their spread is
+wider (0.11 vs 0.07): the real Gaussian cracks are curlier and more tightly
+packed than a bounded-curvature walk of the same length.  Real cracks also
+bend more sharply: at the scale of ``a`` their curvature reaches 10-15 1/m
+(``build_crack_graph`` flags 5-7 branches per uniform 100 map), while the
+generator stays below ``kappa_max`` by construction.
 """
 
 from __future__ import annotations
