@@ -21,7 +21,7 @@ new position keeps the safety distance from every other robot's already
 decided (or current) position, so the distance can never fall below it.
 A lower-priority robot also *yields* (waits) when its next position comes
 within the safety distance of a higher-priority robot's positions predicted
-over the next second, and *detours* (steps sideways, nozzle off; a broken
+over the next four seconds, and *detours* (steps sideways, nozzle off; a broken
 filling pass is re-aligned and resumed where it stopped) when it blocks a
 higher-priority robot.  Time spent yielding or detouring is avoidance time.
 """
@@ -627,7 +627,7 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
     min_sep = math.inf
     wall0 = time.perf_counter()
     t = 0.0
-    yield_horizon = np.linspace(0.0, 1.0, 6)
+    yield_horizon = np.linspace(0.0, 4.0, 21)  # [s]: a yielding robot stays off this stretch
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MPCSolveWarning)
         while any(a.phase != DONE for a in agents) and t < t_max - 1e-9:
@@ -659,7 +659,7 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
                         pred = agents[j].pose[:2] + np.outer(yield_horizon, vel[j])
                         dmin_new = float(np.min(np.linalg.norm(pred - p_new, axis=1)))
                         dmin_old = float(np.min(np.linalg.norm(pred - a.pose[:2], axis=1)))
-                        if dmin_new < d_safe and dmin_new < dmin_old:
+                        if dmin_new < d_safe + 0.02 and dmin_new < dmin_old:
                             avoiding = True
                             break
                     if avoiding:
@@ -789,6 +789,10 @@ def _wiggle(a: Any, b: Any, amp: float, n: int = 80) -> np.ndarray:
     return a + t * d + amp * np.sin(np.pi * t) * nrm
 
 
+def _seg(mode: Mode, pts: Any, crack: Any = None, edge: int | None = None) -> Segment:
+    return Segment(mode, np.asarray(pts, dtype=float), crack, edge)
+
+
 def _service_run(crack: np.ndarray, n_edges: int, first_edge: int = 0) -> list[Segment]:
     idx = np.linspace(0, len(crack) - 1, n_edges + 1).round().astype(int)
     return [Segment(Mode.SERVICE, crack[[idx[e], idx[e + 1]]], crack=crack[idx[e]:idx[e + 1] + 1],
@@ -829,28 +833,28 @@ def example_plan(kind: str = "team") -> Plan:
     def straight(o: np.ndarray) -> tuple[list[np.ndarray], list[Segment]]:
         x = np.linspace(0.0, 1.0, 101)
         crack = o + np.column_stack([x, 0.03 * np.sin(2 * np.pi * x)])
-        segs = [Segment(Mode.TRANSIT, [o + (-0.3, -0.3), o]),
-                Segment(Mode.SERVICE, [o, o + (1.0, 0.0)], crack=crack, edge=0),
-                Segment(Mode.TRANSIT, [o + (1.0, 0.0), o + (1.3, 0.3)])]
+        segs = [_seg(Mode.TRANSIT, [o + (-0.3, -0.3), o]),
+                _seg(Mode.SERVICE, [o, o + (1.0, 0.0)], crack=crack, edge=0),
+                _seg(Mode.TRANSIT, [o + (1.0, 0.0), o + (1.3, 0.3)])]
         return [crack], segs
 
     def arc(o: np.ndarray, radius: float = 0.125) -> tuple[list[np.ndarray], list[Segment]]:
         ang = np.linspace(np.pi, 0.0, 201)
         crack = o + radius * np.column_stack([np.cos(ang), np.sin(ang)])
-        segs = [Segment(Mode.TRANSIT, [o + (-0.7, -0.3), crack[0]]), *_service_run(crack, 4),
-                Segment(Mode.TRANSIT, [crack[-1], o + (0.6, -0.3)])]
+        segs = [_seg(Mode.TRANSIT, [o + (-0.7, -0.3), crack[0]]), *_service_run(crack, 4),
+                _seg(Mode.TRANSIT, [crack[-1], o + (0.6, -0.3)])]
         return [crack], segs
 
     def branch(o: np.ndarray) -> tuple[list[np.ndarray], list[Segment]]:
         main = _wiggle(o, o + (0.5, 0.0), 0.02)
         b1 = _wiggle(o + (0.5, 0.0), o + (0.9, 0.3), -0.025)
         b2 = _wiggle(o + (0.5, 0.0), o + (0.9, -0.3), 0.03)
-        segs = [Segment(Mode.TRANSIT, [o + (-0.3, -0.3), o]),
-                Segment(Mode.SERVICE, [o, o + (0.5, 0.0)], crack=main, edge=0),
-                Segment(Mode.SERVICE, [o + (0.5, 0.0), o + (0.9, 0.3)], crack=b1, edge=1),
-                Segment(Mode.TRANSIT, [o + (0.9, 0.3), o + (1.2, 0.0), o + (0.9, -0.3)]),
-                Segment(Mode.SERVICE, [o + (0.9, -0.3), o + (0.5, 0.0)], crack=b2[::-1], edge=2),
-                Segment(Mode.TRANSIT, [o + (0.5, 0.0), o + (0.0, -0.3)])]
+        segs = [_seg(Mode.TRANSIT, [o + (-0.3, -0.3), o]),
+                _seg(Mode.SERVICE, [o, o + (0.5, 0.0)], crack=main, edge=0),
+                _seg(Mode.SERVICE, [o + (0.5, 0.0), o + (0.9, 0.3)], crack=b1, edge=1),
+                _seg(Mode.TRANSIT, [o + (0.9, 0.3), o + (1.2, 0.0), o + (0.9, -0.3)]),
+                _seg(Mode.SERVICE, [o + (0.9, -0.3), o + (0.5, 0.0)], crack=b2[::-1], edge=2),
+                _seg(Mode.TRANSIT, [o + (0.5, 0.0), o + (0.0, -0.3)])]
         return [main, b1, b2], segs
 
     if kind == "straight":
@@ -864,8 +868,8 @@ def example_plan(kind: str = "team") -> Plan:
         return plan(2.0, 1.0, c, [s])
     if kind == "crossing":
         crack = np.array([[0.2, 0.2], [0.4, 0.2]])
-        return plan(2.0, 2.0, [crack], [[Segment(Mode.EXPLORE, [(0.2, 1.0), (1.8, 1.0)])],
-                                        [Segment(Mode.EXPLORE, [(1.0, 0.2), (1.0, 1.8)])]])
+        return plan(2.0, 2.0, [crack], [[_seg(Mode.EXPLORE, [(0.2, 1.0), (1.8, 1.0)])],
+                                        [_seg(Mode.EXPLORE, [(1.0, 0.2), (1.0, 1.8)])]])
     if kind == "team":
         c0, s0 = straight(np.array([0.6, 1.6]))
         c1, s1 = branch(np.array([1.6, 0.8]))
