@@ -1,0 +1,201 @@
+"""HCMR stages: invariants of the basis, hierarchy, CMS, BP, the coster and the planner."""
+
+from __future__ import annotations
+
+import itertools
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from doublecover.graphs import TRANSIT, tour_is_eulerian
+from doublecover.routing import allocate
+from doublecover.routing.hcmr import (
+    EdgeTable,
+    TourCoster,
+    _rank,
+    containment_hierarchy,
+    cyclic_merging_search,
+    disjoint_cycle_basis,
+    hcmr_tours,
+    hierarchical_components,
+    merge_is_valid,
+    plan_hcmr,
+)
+from doublecover.routing.tours import eulerian_circuits, random_tour
+from hcmr_instances import small_problem
+
+SEEDS = [(s, d) for d in ("uniform", "gaussian") for s in range(12)]
+
+
+def _problems():
+    out = []
+    for s, d in SEEDS:
+        p = small_problem(s, d, max_edges=40)
+        if p is not None:
+            out.append(p)
+    return out
+
+
+PROBLEMS = _problems()
+
+
+def test_enough_instances():
+    assert len(PROBLEMS) >= 12
+
+
+@pytest.mark.parametrize("prob", PROBLEMS)
+def test_basis_is_a_disjoint_cycle_basis(prob):
+    sim = prob.graphs.sim
+    t = EdgeTable.of(sim)
+    cycles = disjoint_cycle_basis(sim, table=t)
+    work = nx.MultiGraph()
+    work.add_nodes_from(sim.nodes)
+    work.add_edges_from((u, v, k) for u, v, k, d in sim.edges(keys=True, data=True)
+                        if d["kind"] != TRANSIT)
+    work.remove_nodes_from([n for n in list(work) if work.degree(n) == 0])
+    betti = work.number_of_edges() - work.number_of_nodes() + nx.number_connected_components(work)
+    assert len(cycles) == betti
+    assert _rank([c.mask for c in cycles]) == betti  # independent: a basis
+    for c in cycles:
+        deg: dict[int, int] = {}
+        for i in c.edges:
+            for n in t.ends(i):
+                deg[n] = deg.get(n, 0) + 1
+        assert set(deg.values()) == {2}  # a simple cycle (connected: checked by BFS below)
+        assert nx.is_connected(nx.Graph([t.ends(i) for i in c.edges]))
+    for a, b in itertools.permutations(cycles, 2):
+        assert not (a.cells and a.cells <= b.cells)
+
+
+@pytest.mark.parametrize("prob", PROBLEMS)
+def test_components_partition_the_edges(prob):
+    sim = prob.graphs.sim
+    t = EdgeTable.of(sim)
+    cycles = disjoint_cycle_basis(sim, table=t)
+    hier = containment_hierarchy(prob, cycles, table=t)
+    for c, p in enumerate(hier.parent):
+        assert (p is None) == (hier.depth[c] == 0)
+        if p is not None:
+            assert hier.depth[p] < hier.depth[c]
+    comps = hierarchical_components(prob, cycles, hier, table=t)
+    owned = [i for c in comps for i in c.edges]
+    assert sorted(owned) == list(range(len(t)))
+    assert [c.level for c in comps] == sorted(c.level for c in comps)
+
+
+@pytest.mark.parametrize("prob", PROBLEMS)
+def test_cms_sequences_respect_theorem_1(prob):
+    sim = prob.graphs.sim
+    t = EdgeTable.of(sim)
+    cycles = disjoint_cycle_basis(sim, table=t)
+    comps = hierarchical_components(prob, cycles, containment_hierarchy(prob, cycles, table=t),
+                                    table=t)
+    for comp in comps:
+        res = cyclic_merging_search(t, comp, rng=0)
+        assert res.sequences
+        for seq in res.sequences:
+            assert sorted(seq) == list(range(len(comp.segments)))
+            if res.relaxed:
+                continue
+            merged = 0
+            for k in seq:
+                s = comp.segments[k]
+                if s.kind == "cycle":
+                    touches = merged and s.nodes & {n for i in range(len(t)) if merged >> i & 1
+                                                    for n in t.ends(i)}
+                    if touches:
+                        assert merge_is_valid(t, s.mask, merged)
+                    merged ^= s.mask
+
+
+@pytest.mark.parametrize("prob", PROBLEMS)
+def test_hcmr_tours_are_eulerian(prob):
+    cands = hcmr_tours(prob, rng=1)
+    assert cands.tours
+    assert len(set(cands.tours)) == len(cands.tours)
+    for tour in cands.tours:
+        assert tour_is_eulerian(prob.graphs.sim, list(tour))
+
+
+@pytest.mark.parametrize("prob", PROBLEMS[:10])
+def test_coster_equals_allocate_single_robot(prob):
+    """The fast cost-only realisation is exactly allocate() with N = 1 (rectangle W)."""
+    one = prob.scenario.replace(team=prob.scenario.team.__class__(n_robots=1,
+                                                                  alpha=prob.scenario.team.alpha))
+    prob1 = prob.__class__(one, prob.crack_graph, prob.decomposition, prob.graphs)
+    rng = np.random.default_rng(3)
+    tours = [random_tour(prob.graphs.sim, rng) for _ in range(6)]
+    tours += list(hcmr_tours(prob, rng=0).tours)[:4]
+    ev = TourCoster(prob).evaluate(tours)
+    for k, tour in enumerate(tours):
+        a = allocate(prob1, tour)
+        assert ev["closed"][k] == pytest.approx(a.chain.length, rel=1e-12, abs=1e-9)
+        assert ev["single"][k] == pytest.approx(sum(r.length for r in a.split.robots),
+                                                rel=1e-12, abs=1e-9)
+        assert ev["connection"][k] == pytest.approx(float(a.chain.connection_lengths().sum()),
+                                                    rel=1e-12, abs=1e-9)
+
+
+def _brute_force_circuits(g: nx.MultiGraph) -> int:
+    edges = sorted(g.edges(keys=True, data=True), key=lambda t: t[3]["id"])
+    first, rest = edges[0], edges[1:]
+    n = 0
+    for perm in itertools.permutations(rest):
+        node = first[1]
+        ok = True
+        for u, v, _, _ in perm:
+            if node == u:
+                node = v
+            elif node == v:
+                node = u
+            else:
+                ok = False
+                break
+        n += ok and node == first[0]
+    return n
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_eulerian_circuit_enumeration_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    while True:
+        g = nx.MultiGraph()
+        nodes = int(rng.integers(2, 5))
+        for i in range(7):
+            u, v = rng.choice(nodes, 2, replace=False)
+            g.add_edge(int(u), int(v), id=i)
+        odd = [n for n, d in g.degree() if d % 2]
+        for j, (u, v) in enumerate(zip(odd[::2], odd[1::2], strict=True)):
+            g.add_edge(u, v, id=10 + j)
+        if nx.is_connected(g) and g.number_of_edges() <= 9:
+            break
+    circuits = list(eulerian_circuits(g))
+    assert len(circuits) == _brute_force_circuits(g)
+    assert len({tuple(c) for c in circuits}) == len(circuits)
+    assert all(tour_is_eulerian(g, c) for c in circuits)
+
+
+def test_plan_hcmr_info_and_determinism():
+    prob = PROBLEMS[0]
+    a = plan_hcmr(prob, np.random.default_rng(5))
+    b = plan_hcmr(prob, np.random.default_rng(5))
+    for key in ("n_candidates", "n_morse_bounded", "objective_m", "chosen_morse_bounded"):
+        assert key in a.info
+    assert a.info == b.info
+    assert [r.xy().tolist() for r in a.robots] == [r.xy().tolist() for r in b.robots]
+    assert a.info["n_morse_bounded"] <= a.info["n_candidates"]
+
+
+def test_plan_hcmr_beats_or_ties_its_own_candidates():
+    """The plan is the best (tour, split) among the tours it allocated."""
+    prob = PROBLEMS[1]
+    res = plan_hcmr(prob, np.random.default_rng(0), max_allocations=1000)
+    from doublecover.routing.morse import MorseModel
+
+    cands = hcmr_tours(prob, rng=np.random.default_rng(0), continuity=MorseModel(prob).continuous)
+    best = min(allocate(prob, t).split.objective for t in cands.tours)
+    if res.info["n_morse_bounded"] == 0:
+        assert res.info["objective_m"] == pytest.approx(best, rel=1e-9)
+    else:
+        assert res.info["objective_m"] >= best - 1e-9
