@@ -700,6 +700,11 @@ def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
     return out
 
 
+def cell_hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The hop from lane end ``p`` to the next lane's start ``q``, inside the cell, (K, 2) [m]."""
+    return np.vstack([p, *_hop(cell, p, q), q])
+
+
 def cell_sweep(cell: Cell, *, reverse: bool = False, start_top: bool = True) -> np.ndarray:
     """The boustrophedon path through all lanes of a cell.
 

@@ -23,7 +23,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from doublecover.cracks.graph import CrackGraph
-from doublecover.decomposition import Cell, Decomposition
+from doublecover.decomposition import Cell, Decomposition, cell_hop
 from doublecover.graphs import CELL, CRACK, TRANSIT, free_path
 from doublecover.scenario import RobotParams
 from doublecover.trajectory import Mode, Segment
@@ -92,7 +92,7 @@ def _cell_variants(cell: Cell, edge_id: int) -> list[_Variant]:
             for i, lane in enumerate(lanes):
                 down = (i % 2 == 0) == start_top
                 works.append(Segment(Mode.EXPLORE, lane[::-1] if down else lane, edge=edge_id))
-            hops = tuple(Segment(Mode.EXPLORE, np.vstack([a.xy[-1], b.xy[0]]), edge=edge_id)
+            hops = tuple(Segment(Mode.EXPLORE, cell_hop(cell, a.xy[-1], b.xy[0]), edge=edge_id)
                          for a, b in zip(works[:-1], works[1:], strict=True))
             out.append(_Variant(works[0].xy[0], works[-1].xy[-1], tuple(works), hops))
     return out
