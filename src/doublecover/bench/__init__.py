@@ -98,7 +98,8 @@ def add_bench_parser(sub: Any) -> None:
 
     dp = bsub.add_parser("density", help="the paper's Fig. 9 on every shared map")
     _sweep_flags(dp)
-    dp.add_argument("--robots", type=int, nargs="+", default=[3, 1],
+    # dest "teams": the CLI's own check of args.robots expects a single number.
+    dp.add_argument("--robots", dest="teams", type=int, nargs="+", default=[3, 1],
                     help="team sizes (default: 3 1)")
     dp.add_argument("--distributions", nargs="+", choices=("uniform", "gaussian"),
                     default=["uniform", "gaussian"])
@@ -163,7 +164,7 @@ def run_bench(args: argparse.Namespace) -> int:
                                   n_robots=args.robots, seed=args.seed, opts=opts)
     elif args.bench == "density":
         out = _prepare_out(args, "density.csv")
-        files = suites.run_density(out, planners=args.planners, robots=args.robots,
+        files = suites.run_density(out, planners=args.planners, robots=args.teams,
                                    distributions=args.distributions, densities=args.densities,
                                    max_per_category=args.max_per_category, seed=args.seed,
                                    opts=opts)
