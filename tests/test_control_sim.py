@@ -96,9 +96,12 @@ def test_failed_solves_show_up_in_the_result() -> None:
 
 
 def test_outputs_are_written(tmp_path: Path) -> None:
+    from doublecover.plotting.simulation import animate_simulation
+
     res = simulate_plan(example_plan("crossing"))
-    files = write_simulation_outputs(res, tmp_path / "out", animation=True)
-    assert [f.name for f in files] == ["sim_metrics.json", "simulation.png", "simulation.gif"]
+    files = write_simulation_outputs(res, tmp_path / "out", animation=False)
+    assert [f.name for f in files] == ["sim_metrics.json", "simulation.png"]
+    files.append(animate_simulation(res, tmp_path / "out" / "simulation.gif", max_frames=8))
     m = json.loads((tmp_path / "out" / "sim_metrics.json").read_text())
     for key in ("filling_coverage", "tracking_error_mean_m", "tracking_error_p95_m",
                 "tracking_error_max_m", "task_time_s", "avoidance_time_s",

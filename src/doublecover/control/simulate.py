@@ -179,6 +179,10 @@ class SimulationResult:
     wall_time : float
         Wall-clock time of the simulation [s].
     settings : MPCSettings
+    initial_separation : float
+        Smallest centre distance at the start [m].  Avoidance guarantees
+        ``min_separation >= min(safety_distance, initial_separation)``: robots
+        that a plan starts closer than the safety distance never get closer.
     """
 
     plan: Plan
@@ -194,6 +198,7 @@ class SimulationResult:
     filling_error: np.ndarray
     wall_time: float
     settings: MPCSettings = field(default_factory=MPCSettings)
+    initial_separation: float = math.inf
 
     @property
     def success(self) -> bool:
@@ -267,6 +272,8 @@ class SimulationResult:
             "min_separation_m": None if not math.isfinite(self.min_separation)
             else self.min_separation,
             "safety_distance_m": self.safety_distance,
+            "initial_separation_m": None if not math.isfinite(self.initial_separation)
+            else self.initial_separation,
             "mpc_steps": mpc_steps,
             "mpc_solve_time_mean_s": stat(solve, np.mean),
             "mpc_solve_time_p95_s": stat(solve, lambda a: np.percentile(a, 95)),
@@ -627,6 +634,9 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
     min_sep = math.inf
     wall0 = time.perf_counter()
     t = 0.0
+    bounds = plan.scenario.workspace.bounds
+    initial_sep = min((float(np.hypot(*(agents[i].pose[:2] - agents[j].pose[:2])))
+                       for i in range(n) for j in range(i + 1, n)), default=math.inf)
     yield_horizon = np.linspace(0.0, 4.0, 21)  # [s]: a yielding robot stays off this stretch
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MPCSolveWarning)
@@ -646,7 +656,7 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
                 avoiding = False
                 if a.detour_from is not None:
                     src = a.detour_from
-                    u = _detour_twist(a, agents[src], vel[src], model, robot.v_e)
+                    u = _detour_twist(a, agents[src], vel[src], model, robot.v_e, bounds)
                     avoiding = True
                     a.detour_steps -= 1
                     if a.detour_steps <= 0:
@@ -700,7 +710,8 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
                               safety_distance=d_safe, min_separation=min_sep,
                               failures=tuple(failures), completed=completed,
                               crack_samples=samples, crack_weights=weights, filling_error=ferr,
-                              wall_time=wall, settings=settings)
+                              wall_time=wall, settings=settings,
+                              initial_separation=initial_sep)
     if failures:
         warnings.warn(f"{len(failures)} MPC solve(s) failed in the simulation "
                       f"(first at t = {failures[0].time:.2f} s, robot {failures[0].robot}, "
@@ -714,8 +725,8 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
 
 
 def _detour_twist(a: _Agent, other: _Agent, other_vel: np.ndarray, model: OmniRobotModel,
-                  speed: float) -> np.ndarray:
-    """Step sideways out of the way of a higher-priority robot."""
+                  speed: float, bounds: tuple[float, float, float, float]) -> np.ndarray:
+    """Step sideways out of the way of a higher-priority robot, staying inside ``bounds``."""
     away = a.pose[:2] - other.pose[:2]
     away = away / max(float(np.hypot(*away)), 1e-9)
     v = np.asarray(other_vel, dtype=float)
@@ -727,6 +738,13 @@ def _detour_twist(a: _Agent, other: _Agent, other_vel: np.ndarray, model: OmniRo
     else:
         direction = away
     direction = direction / max(float(np.hypot(*direction)), 1e-9)
+    # Never step out of the workspace's bounding box: drop the outward component.
+    x0, y0, x1, y1 = bounds
+    p = a.pose[:2]
+    if (p[0] <= x0 and direction[0] < 0) or (p[0] >= x1 and direction[0] > 0):
+        direction[0] = 0.0
+    if (p[1] <= y0 and direction[1] < 0) or (p[1] >= y1 and direction[1] > 0):
+        direction[1] = 0.0
     return model.saturate(a.pose, np.array([*(speed * direction), 0.0]))
 
 

@@ -1,0 +1,177 @@
+"""Benchmark of the nozzle MPC and the closed-loop simulation (issue 5).
+
+Measures, per robot, MPC steps per second and the real-time factor
+(simulated time / wall time) at dt = 0.01 s, H = 20, on a plan.json given on
+the command line or, without one, on the built-in three-robot hand-made plan
+(:func:`doublecover.control.simulate.example_plan` ``"team"``).  Writes
+``benchmarks/results/control-<date>.md`` with the machine description.
+
+Usage::
+
+    python benchmarks/bench_control.py [PLAN.json] [--solver qpoases] [--jit]
+        [--out benchmarks/results/control-YYYY-MM-DD.md] [--sim-dir DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from doublecover.control.model import OmniRobotModel
+from doublecover.control.mpc import AlignMPC, FollowMPC, MPCSettings, band_line
+from doublecover.control.simulate import example_plan, simulate_plan, write_simulation_outputs
+from doublecover.trajectory import Plan
+
+
+def machine() -> dict[str, str]:
+    cpu = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        import casadi
+
+        cas = casadi.__version__
+    except ImportError:  # pragma: no cover
+        cas = "?"
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=False).stdout.strip()
+    except OSError:
+        rev = "?"
+    return {"cpu": cpu, "nproc": str(os.cpu_count()), "python": platform.python_version(),
+            "casadi": cas, "numpy": np.__version__, "platform": platform.platform(),
+            "commit": rev or "?"}
+
+
+def micro(settings: MPCSettings, n: int = 3000) -> dict[str, float]:
+    """Isolated MPC steps: ALIGNMPC from a far pose, FOLLOWMPC on a straight crack."""
+    model = OmniRobotModel()
+    out: dict[str, float] = {}
+    align = AlignMPC(model, settings)
+    q = np.array([0.0, 0.0, 0.0])
+    times = []
+    for k in range(n):
+        if k % 300 == 0:
+            q = np.array([0.5 * np.cos(k), 0.5 * np.sin(k), float(k % 7) - 3.0])
+        r = align.step(q, np.array([0.0, 0.0]), 0.3)
+        times.append(r.solve_time)
+        q = model.step(q, r.u, settings.dt)
+    out["align_mean_s"] = float(np.mean(times))
+    out["align_p95_s"] = float(np.percentile(times, 95))
+    follow = FollowMPC(model, settings)
+    H = settings.horizon
+    q = np.array([0.3, 0.0, np.pi - model.phi])
+    times = []
+    lines = np.tile(band_line(np.zeros(2), np.array([1.0, 0.0])), (H, 1))
+    tangents = np.tile([1.0, 0.0], (H, 1))
+    for k in range(n):
+        x = model.nozzle(q)[0] + 0.0003 * np.arange(1, H + 1)
+        refs = np.column_stack([x, 0.02 * np.sin(8 * x)])
+        r = follow.step(q, refs, lines, tangents)
+        times.append(r.solve_time)
+        q = model.step(q, r.u, settings.dt)
+        if k % 1000 == 999:
+            q = np.array([0.3, 0.0, np.pi - model.phi])
+            follow.reset()
+    out["follow_mean_s"] = float(np.mean(times))
+    out["follow_p95_s"] = float(np.percentile(times, 95))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("plan", nargs="?", help="plan.json (default: built-in 3-robot plan)")
+    ap.add_argument("--solver", default="qpoases")
+    ap.add_argument("--jit", action="store_true", help="JIT-compile the QP assembly")
+    ap.add_argument("--dt", type=float, default=0.01)
+    ap.add_argument("--horizon", type=int, default=20)
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--sim-dir", type=Path, default=None,
+                    help="also write sim_metrics.json / simulation.png / .gif here")
+    args = ap.parse_args(argv)
+
+    settings = MPCSettings(solver=args.solver, jit=args.jit, dt=args.dt, horizon=args.horizon)
+    info = machine()
+    t0 = time.perf_counter()
+    mic = micro(settings)
+    plan = Plan.from_file(args.plan) if args.plan else example_plan("team")
+    label = args.plan or "built-in example_plan('team') (3 robots: straight, Y branch, arc)"
+    cpu0 = time.process_time()
+    res = simulate_plan(plan, dt=args.dt, horizon=args.horizon, settings=settings)
+    cpu = time.process_time() - cpu0
+    m = res.metrics()
+    if args.sim_dir:
+        write_simulation_outputs(res, args.sim_dir)
+    # Per robot: its own MPC time plus an equal share of the rest of the loop.
+    mpc_total = sum(float(np.nansum(tr.solve_time)) for tr in res.robots)
+    rows = []
+    for i, tr in enumerate(res.robots):
+        mpc = tr.solve_time[np.isfinite(tr.solve_time)]
+        sim_t = len(tr.u) * res.dt
+        own = float(mpc.sum()) + (res.wall_time - mpc_total) / len(res.robots)
+        rows.append((i, len(tr.u), len(mpc), float(mpc.mean()) if len(mpc) else 0.0,
+                     len(mpc) / float(mpc.sum()) if len(mpc) else float("nan"),
+                     sim_t / own if own > 0 else float("nan")))
+    date = _dt.date.today().isoformat()
+    out = args.out or Path(__file__).parent / "results" / f"control-{date}.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lines = [
+        f"# Control benchmark ({date})", "",
+        "Nozzle MPC (ALIGNMPC / FOLLOWMPC as real-time-iteration QPs) and closed-loop "
+        "simulation, `python benchmarks/bench_control.py" + (f" {args.plan}" if args.plan else "")
+        + "`.", "",
+        "## Machine", "",
+        *[f"- {k}: {v}" for k, v in info.items()], "",
+        f"## Settings\n\nsolver `{args.solver}`, jit {args.jit}, dt = {args.dt} s, "
+        f"H = {args.horizon}, epsilon = {settings.epsilon} m, delta = {settings.delta}", "",
+        "## Isolated MPC steps (QP assembly + solve, warm-started)", "",
+        "| problem | mean [ms] | p95 [ms] | steps/s |", "|---|---|---|---|",
+        f"| ALIGNMPC | {1e3 * mic['align_mean_s']:.3f} | {1e3 * mic['align_p95_s']:.3f} | "
+        f"{1 / mic['align_mean_s']:.0f} |",
+        f"| FOLLOWMPC | {1e3 * mic['follow_mean_s']:.3f} | {1e3 * mic['follow_p95_s']:.3f} | "
+        f"{1 / mic['follow_mean_s']:.0f} |", "",
+        f"## Closed-loop simulation: {label}", "",
+        "| robot | steps | MPC steps | MPC mean [ms] | MPC steps/s | real-time factor |",
+        "|---|---|---|---|---|---|",
+        *[f"| {i} | {n} | {k} | {1e3 * mean:.3f} | {sps:.0f} | {rtf:.1f}x |"
+          for i, n, k, mean, sps, rtf in rows], "",
+        f"- whole team: simulated {m['simulated_time_s']:.1f} s in {m['wall_time_s']:.1f} s wall "
+        f"(team real-time factor {m['real_time_factor']:.1f}x, "
+        f"per robot {m['real_time_factor_per_robot']:.1f}x)",
+        f"- CPU time of the simulation {cpu:.1f} s (wall {res.wall_time:.1f} s; a wall time well "
+        f"above the CPU time means the machine was shared): per-robot real-time factor on CPU "
+        f"time {len(res.robots) * m['simulated_time_s'] / cpu:.1f}x",
+        f"- load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs",
+        f"- MPC solve time mean / p95 / max: {1e3 * m['mpc_solve_time_mean_s']:.3f} / "
+        f"{1e3 * m['mpc_solve_time_p95_s']:.3f} / {1e3 * m['mpc_solve_time_max_s']:.3f} ms, "
+        f"failed solves {m['failed_solves']}",
+        f"- filling coverage (1 cm) {100 * m['filling_coverage']:.2f} %, tracking error mean / "
+        f"p95 / max {1e3 * m['tracking_error_mean_m']:.2f} / "
+        f"{1e3 * m['tracking_error_p95_m']:.2f} / {1e3 * m['tracking_error_max_m']:.2f} mm",
+        f"- task time {m['task_time_s']:.1f} s, avoidance time {m['avoidance_time_s']:.1f} s, "
+        f"min separation {m['min_separation_m']} m (safety {m['safety_distance_m']:.3f} m)",
+        f"- target >= 10x real time per robot: "
+        f"{'met' if all(r[5] >= 10 for r in rows) else 'NOT met'}",
+        "", f"Benchmark wall time {time.perf_counter() - t0:.1f} s.", "",
+    ]
+    out.write_text("\n".join(lines), encoding="utf-8")
+    print("\n".join(lines))
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
