@@ -52,3 +52,15 @@ def small_problem(seed: int, distribution: str, *, max_edges: int = MAX_EDGES
     if prob.graphs.sim.number_of_edges() > max_edges:
         return None
     return prob
+
+
+def orbit(tour: list[tuple[int, int, int]]) -> list[list[tuple[int, int, int]]]:
+    """Every rotation of a circuit in both directions.
+
+    The realiser's variant choice ignores the hop lengths inside cells, so
+    its realised length can depend (by ~0.01 %) on where a circuit starts
+    and which way it runs; the exhaustive minimum is taken over the whole
+    orbit so that it is a true lower bound for any tour HCMR can return.
+    """
+    rev = [(v, u, k) for u, v, k in reversed(tour)]
+    return [t[i:] + t[:i] for t in (tour, rev) for i in range(len(t))]

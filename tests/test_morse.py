@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hcmr_instances import small_problem
 from shapely.geometry import box
 
 from doublecover.pipeline import prepare
@@ -12,6 +11,7 @@ from doublecover.routing.hcmr import TourCoster
 from doublecover.routing.morse import MorseModel, morse_report
 from doublecover.routing.tours import eulerian_circuits
 from doublecover.scenario import CrackNetwork, Scenario
+from hcmr_instances import small_problem
 
 
 @pytest.fixture(scope="module")
