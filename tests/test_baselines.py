@@ -155,3 +155,12 @@ def test_coverage_on_two_shared_maps(crackmaps_dir, rel):
 @pytest.mark.parametrize("path", crackmap_paths(), ids=lambda p: p.stem)
 def test_coverage_on_every_shared_map(path):
     _check_shared(path)
+
+
+def test_smscc_strip_borders_on_the_snapping_grid():
+    # Regression: a border off the 1e-6 m grid left a critical point outside its strip.
+    from doublecover.bench.runner import load_map
+
+    sc, _ = load_map("gen:uniform:100:0:1")
+    m = _plan(sc, prepare(sc), "s-mscc", 0, {}).metrics
+    assert m["sensor_coverage"] >= 0.99 and m["filling_coverage"] >= 0.999

@@ -70,6 +70,9 @@ def bench_planners() -> dict[str, Any]:
 
     The baselines live in :mod:`doublecover.routing.baselines`; until they
     are registered under ``s-mscc`` and ``mgreedy`` the bench adds them here.
+    An unregistered ``doublecover.routing.hcmr.plan_hcmr`` can be asked for
+    by name (``--planners hcmr``) but is not in the default set
+    (:func:`paper_planners`) until it is registered.
     """
     from doublecover.routing import get_planner, planner_names
     from doublecover.routing.baselines import plan_mgreedy, plan_smscc
@@ -77,13 +80,26 @@ def bench_planners() -> dict[str, Any]:
     out: dict[str, Any] = {n: get_planner(n) for n in planner_names()}
     out.setdefault("s-mscc", plan_smscc)
     out.setdefault("mgreedy", plan_mgreedy)
+    if "hcmr" not in out:
+        try:
+            from doublecover.routing.hcmr import plan_hcmr
+        except ImportError:
+            pass
+        else:
+            out["hcmr"] = plan_hcmr
     return out
+
+
+def _registered(name: str) -> bool:
+    from doublecover.routing import planner_names
+
+    return name in planner_names()
 
 
 def paper_planners() -> list[str]:
     """The paper's four planners that are available (HCMR only once it is registered)."""
     avail = bench_planners()
-    return [p for p in PAPER_PLANNERS if p in avail]
+    return [p for p in PAPER_PLANNERS if p in avail and (p != "hcmr" or _registered(p))]
 
 
 # ----------------------------------------------------------------- specs

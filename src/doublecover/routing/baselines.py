@@ -53,7 +53,7 @@ from scipy.optimize import linear_sum_assignment
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
 from doublecover.cracks.graph import CrackGraph, build_crack_graph
-from doublecover.decomposition import Decomposition, decompose
+from doublecover.decomposition import GRID, Decomposition, decompose
 from doublecover.graphs import CELL, CRACK, GlobalGraphs, build_global_graphs, free_path
 from doublecover.routing import PlanningProblem, RoutingResult
 from doublecover.routing.realise import realise_tour
@@ -87,7 +87,7 @@ def equal_area_strips(workspace: Polygon, n: int) -> tuple[Polygon | MultiPolygo
     -------
     tuple of shapely geometry
         Left to right; pairwise disjoint interiors, union W, each of area
-        ``area(W) / n`` up to :data:`AREA_RTOL`.  A strip of a non-convex W
+        ``area(W) / n`` up to the 1e-6 m snapping of the borders.  A strip of a non-convex W
         may be a MultiPolygon.
 
     Examples
@@ -117,7 +117,10 @@ def equal_area_strips(workspace: Polygon, n: int) -> tuple[Polygon | MultiPolygo
                 hi = mid
             if abs(left_area(hi) - target) <= AREA_RTOL * total:
                 break
-        cuts.append(hi)
+        # Borders on the decomposition's snapping grid: A_w of a region is
+        # snapped to it, and a border off the grid leaves critical points a
+        # fraction of a micrometre outside their own region.
+        cuts.append(min(max(round(hi / GRID) * GRID, cuts[-1]), x1))
     cuts.append(x1)
     strips = []
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
