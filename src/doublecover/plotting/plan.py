@@ -42,15 +42,13 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
                            label="crack" if i == 0 else None, zorder=2)
     for i, path in enumerate(plan.robots):
         colour = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
-        first = True
+        artists += ax.plot([], [], "-", color=colour, lw=1.1, label=f"robot {i + 1}")
         for seg in path.segments:
             if seg.mode is Mode.SERVICE:
                 continue
             style = "-" if seg.mode is Mode.EXPLORE else "--"
             artists += ax.plot(seg.xy[:, 0], seg.xy[:, 1], style, color=colour,
-                               lw=1.1 if seg.mode is Mode.EXPLORE else 0.9, zorder=3,
-                               label=f"robot {i + 1}" if first else None)
-            first = False
+                               lw=1.1 if seg.mode is Mode.EXPLORE else 0.9, zorder=3)
         for seg in path.segments:
             if seg.mode is Mode.SERVICE:
                 artists += ax.plot(seg.xy[:, 0], seg.xy[:, 1], color="red", lw=1.6, zorder=4)
@@ -59,6 +57,7 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
             artists += ax.plot(*xy[0], marker="*", ms=15, color=colour, mec="black", zorder=6)
             artists += ax.plot(*xy[-1], marker="^", ms=10, color=colour, mec="black", zorder=6)
     artists += ax.plot([], [], color="red", lw=1.6, label="service path")
+    artists += ax.plot([], [], "--", color="0.4", lw=0.9, label="transit")
     ax.set_aspect("equal")
     minx, miny, maxx, maxy = ws.bounds
     pad = 0.02 * max(maxx - minx, maxy - miny)
