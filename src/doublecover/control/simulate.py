@@ -726,7 +726,7 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
 
 def _detour_twist(a: _Agent, other: _Agent, other_vel: np.ndarray, model: OmniRobotModel,
                   speed: float, bounds: tuple[float, float, float, float]) -> np.ndarray:
-    """Step sideways out of the way of a higher-priority robot, staying inside ``bounds``."""
+    """Step sideways out of the way of a higher-priority robot, inside ``bounds`` if possible."""
     away = a.pose[:2] - other.pose[:2]
     away = away / max(float(np.hypot(*away)), 1e-9)
     v = np.asarray(other_vel, dtype=float)
@@ -739,12 +739,16 @@ def _detour_twist(a: _Agent, other: _Agent, other_vel: np.ndarray, model: OmniRo
         direction = away
     direction = direction / max(float(np.hypot(*direction)), 1e-9)
     # Never step out of the workspace's bounding box: drop the outward component.
+    # In a corner nothing is left after clipping: then leaving the box beats a deadlock.
     x0, y0, x1, y1 = bounds
     p = a.pose[:2]
-    if (p[0] <= x0 and direction[0] < 0) or (p[0] >= x1 and direction[0] > 0):
-        direction[0] = 0.0
-    if (p[1] <= y0 and direction[1] < 0) or (p[1] >= y1 and direction[1] > 0):
-        direction[1] = 0.0
+    clipped = direction.copy()
+    if (p[0] <= x0 and clipped[0] < 0) or (p[0] >= x1 and clipped[0] > 0):
+        clipped[0] = 0.0
+    if (p[1] <= y0 and clipped[1] < 0) or (p[1] >= y1 and clipped[1] > 0):
+        clipped[1] = 0.0
+    if float(np.hypot(*clipped)) >= 0.3:
+        direction = clipped / float(np.hypot(*clipped))
     return model.saturate(a.pose, np.array([*(speed * direction), 0.0]))
 
 
