@@ -36,12 +36,16 @@ class PlanningProblem:
     crack_graph : CrackGraph
     decomposition : Decomposition
     graphs : GlobalGraphs
+    cache : dict
+        Memo shared by the planners' realisations of this problem (edge
+        variants); derived data only, never an input.
     """
 
     scenario: Scenario
     crack_graph: CrackGraph
     decomposition: Decomposition
     graphs: GlobalGraphs
+    cache: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def workspace(self) -> Polygon:
@@ -87,7 +91,8 @@ def allocate(problem: PlanningProblem, tour: Tour) -> Allocation:
     """Realise ``tour`` and split it among the team (the shared back end of planners)."""
     sc = problem.scenario
     chain = realise_tour(tour, problem.graphs.sim, decomposition=problem.decomposition,
-                         crack_graph=problem.crack_graph, workspace=sc.workspace)
+                         crack_graph=problem.crack_graph, workspace=sc.workspace,
+                         cache=problem.cache)
     split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
                         start_positions=problem.start_positions(), workspace=sc.workspace)
     return Allocation(tuple(tour), chain, split)

@@ -1088,6 +1088,8 @@ class TourCoster:
         self.hop_max = hop_max
         d = np.linalg.norm(ends[:, None, :, None, :] - starts[None, :, None, :, :], axis=-1)
         self.dist = np.where(np.isnan(d), np.inf, d)  # (E, E, 4, 4): end of a -> start of b
+        # What the realiser's Viterbi minimises: joints plus the entered item's inner hops.
+        self.step = self.dist + hop_sum[None, :, None, :]
         self.n_var = 4
 
     def items(self, tours: Sequence[Sequence[Triple]]) -> tuple[np.ndarray, np.ndarray]:
@@ -1123,12 +1125,11 @@ class TourCoster:
         """As :meth:`evaluate`, from item arrays (T, m)."""
         T, m = items.shape
         V = self.n_var
-        D = self.dist
+        D = self.step
         ar = np.arange(V)
         cost = np.full((T, V, V), np.inf)  # [t, s0, v]
-        cost[:, ar, ar] = 0.0
-        first_ok = np.isfinite(D[items[:, 0], items[:, 0], 0, :])  # padded variants are inf
-        cost[:, ar, ar] = np.where(first_ok, 0.0, np.inf)
+        first_ok = np.isfinite(self.dist[items[:, 0], items[:, 0], 0, :])  # padded variants: inf
+        cost[:, ar, ar] = np.where(first_ok, self.hop_sum[items[:, 0]], np.inf)
         backs = []
         for k in range(1, m):
             d = D[items[:, k - 1], items[:, k]]  # (T, Va, Vb)
@@ -1136,7 +1137,7 @@ class TourCoster:
             b = np.argmin(tot, axis=2)  # (T, S, Vb)
             backs.append(b)
             cost = np.take_along_axis(tot, b[:, :, None, :], axis=2)[:, :, 0, :]
-        dclose = D[items[:, m - 1], items[:, 0]]  # (T, Vlast, Vfirst)
+        dclose = self.dist[items[:, m - 1], items[:, 0]]  # (T, Vlast, Vfirst)
         close = cost + np.transpose(dclose, (0, 2, 1))  # [t, s0, v] + d(v -> s0)
         last = np.argmin(close, axis=2)  # (T, S)
         val = np.take_along_axis(close, last[:, :, None], axis=2)[:, :, 0]
@@ -1152,7 +1153,7 @@ class TourCoster:
         for k in range(m - 1, 0, -1):
             choice[:, k - 1] = backs[k - 1][rows, s_best, choice[:, k]]
         nxt = np.roll(np.arange(m), -1)
-        joints = D[items, items[:, nxt], choice, choice[:, nxt]]  # (T, m)
+        joints = self.dist[items, items[:, nxt], choice, choice[:, nxt]]  # (T, m)
         hs = self.hop_sum[items, choice]
         hm = self.hop_max[items, choice]
         closed = self.work + hs.sum(axis=1) + joints.sum(axis=1)

@@ -81,6 +81,11 @@ class _Variant:
     works: tuple[Segment, ...]
     hops: tuple[Segment, ...]  # len(works) - 1 hops inside the item
 
+    @property
+    def inner(self) -> float:
+        """Length of the hops inside the item [m]; the works are alike in every variant."""
+        return float(sum(h.length for h in self.hops))
+
 
 def _cell_variants(cell: Cell, edge_id: int) -> list[_Variant]:
     """The four boustrophedon sweeps of a cell: direction x start corner."""
@@ -105,8 +110,26 @@ def _crack_variants(crack_graph: CrackGraph, k: int, edge_id: int) -> list[_Vari
     return [_Variant(s.xy[0], s.xy[-1], (s,), ()) for s in (fwd, bwd)]
 
 
+def item_variants(data: dict, *, decomposition: Decomposition, crack_graph: CrackGraph,
+                  cache: dict | None = None) -> list[_Variant]:
+    """The realisation variants of one cell or crack edge of G_sim (memoised in ``cache``)."""
+    key = ("variants", data["id"])
+    if cache is not None and key in cache:
+        return cache[key]
+    if data["kind"] == CELL:
+        out = _cell_variants(decomposition.cells[data["cell"]], data["id"])
+    elif data["kind"] == CRACK:
+        out = _crack_variants(crack_graph, data["crack"], data["id"])
+    else:
+        raise ValueError(f"edge kind {data['kind']!r} has no realisation variants")
+    if cache is not None:
+        cache[key] = out
+    return out
+
+
 def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition,
-                 crack_graph: CrackGraph, workspace: Polygon | None = None) -> Chain:
+                 crack_graph: CrackGraph, workspace: Polygon | None = None,
+                 cache: dict | None = None) -> Chain:
     """Realise an Eulerian tour of G_sim as a closed :class:`Chain`.
 
     Parameters
@@ -120,6 +143,10 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
     workspace : shapely.Polygon, optional
         When given and not convex, joints follow free paths inside it
         (the choice of variants still prices them as straight lines).
+    cache : dict, optional
+        Memo of the edges' variants, kept across calls on one problem
+        (:attr:`PlanningProblem.cache`): building cell sweeps dominates the
+        cost of a realisation otherwise.
 
     Returns
     -------
@@ -135,12 +162,8 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
         if data["kind"] == TRANSIT:
             transit_at.append(t)
             continue
-        if data["kind"] == CELL:
-            items.append(_cell_variants(decomposition.cells[data["cell"]], data["id"]))
-        elif data["kind"] == CRACK:
-            items.append(_crack_variants(crack_graph, data["crack"], data["id"]))
-        else:
-            raise ValueError(f"unexpected edge kind {data['kind']!r} in G_sim")
+        items.append(item_variants(data, decomposition=decomposition, crack_graph=crack_graph,
+                                   cache=cache))
         position.append(t)
     if not items:
         raise ValueError("the tour has no cell or crack edge")
@@ -172,19 +195,24 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
 
 
 def _best_variants(items: list[list[_Variant]]) -> list[int]:
-    """Exact cyclic Viterbi: variant per item minimising the sum of joint lengths."""
+    """Exact cyclic Viterbi: variant per item minimising the closed trajectory's length.
+
+    The cost of a choice is the sum of the joints between items plus each
+    item's inner hops (which differ between a cell's start corners).
+    """
     m = len(items)
     starts = [np.array([v.start for v in it]) for it in items]
     ends = [np.array([v.end for v in it]) for it in items]
+    inner = [np.array([v.inner for v in it]) for it in items]
     best_total = np.inf
     best_choice: list[int] = []
     for s0 in range(len(items[0])):
         cost = np.full(len(items[0]), np.inf)
-        cost[s0] = 0.0
+        cost[s0] = inner[0][s0]
         back: list[np.ndarray] = []
         for k in range(1, m):
             d = np.linalg.norm(ends[k - 1][:, None, :] - starts[k][None, :, :], axis=2)
-            tot = cost[:, None] + d
+            tot = cost[:, None] + d + inner[k][None, :]
             back.append(np.argmin(tot, axis=0))
             cost = tot[back[-1], np.arange(tot.shape[1])]
         close = cost + np.linalg.norm(ends[m - 1] - starts[0][s0], axis=1)
