@@ -3,7 +3,11 @@
 - ``scc``: SCC (ref. [9]), one unregulated Eulerian tour, one robot;
 - ``g-mscc``: G-mSCC, the SCC tour split into N time-balanced parts.
 
-HCMR and the other baselines register here as they land.
+- ``hcmr``: HCMR (the default), Morse-bounded tours by hierarchical cyclic
+  merging, each split, the best (tour, split) kept;
+- ``s-mscc``: S-mSCC, equal-area strips, SCC in each, one robot a strip;
+- ``mgreedy``: mGreedy, the least-busy robot takes the nearest unswept lane or
+  unserved crack edge.
 """
 
 from __future__ import annotations
@@ -31,7 +35,17 @@ def plan_gmscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingRes
                          info={"n_tours": 1, "objective_m": alloc.split.objective})
 
 
-PLANNERS: dict[str, Planner] = {
-    "scc": plan_scc,
-    "g-mscc": plan_gmscc,
-}
+def _registry() -> dict[str, Planner]:
+    from doublecover.routing.baselines import plan_mgreedy, plan_smscc
+    from doublecover.routing.hcmr import plan_hcmr
+
+    return {
+        "hcmr": plan_hcmr,
+        "scc": plan_scc,
+        "g-mscc": plan_gmscc,
+        "s-mscc": plan_smscc,
+        "mgreedy": plan_mgreedy,
+    }
+
+
+PLANNERS: dict[str, Planner] = _registry()
