@@ -34,5 +34,6 @@ def crackmap_paths() -> list[Path]:
 def crackmaps_dir() -> Path:
     base = shared_dir()
     if base is None:
-        pytest.skip("real crack maps not found: set DOUBLECOVER_SHARED or put shared/ beside the repo")
+        pytest.skip("real crack maps not found: set DOUBLECOVER_SHARED "
+                    "or put shared/ beside the repo")
     return base / "data" / "crackmaps"

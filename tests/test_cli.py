@@ -41,9 +41,10 @@ def test_plan_writes_the_four_files(small_map: Path, tmp_path: Path, capsys) -> 
     for name in ("plan.json", "metrics.json", "plan.png", "plan.geojson"):
         assert (out / name).stat().st_size > 0
     m = json.loads((out / "metrics.json").read_text())
-    assert METRIC_KEYS <= set(m)
+    assert set(m) >= METRIC_KEYS
     assert m["n_robots"] == 2 and len(m["robots"]) == 2
-    assert 0.99 <= m["sensor_coverage"] <= 1 and m["filling_coverage"] >= 0.999
+    assert m["sensor_coverage"] >= 0.99 and m["sensor_coverage"] <= 1
+    assert m["filling_coverage"] >= 0.999
     gj = json.loads((out / "plan.geojson").read_text())
     assert gj["type"] == "FeatureCollection"
     assert {f["properties"]["mode"] for f in gj["features"]} <= {"explore", "service", "transit"}

@@ -47,7 +47,8 @@ def test_nan_and_short_cracks_rejected() -> None:
 
 
 def test_cracks_outside_the_workspace_are_named() -> None:
-    with pytest.raises(InvalidScenarioError, match=r"crack 1 leaves the workspace at \(4\.900, 1\.200\)"):
+    msg = r"crack 1 leaves the workspace at \(4\.900, 1\.200\)"
+    with pytest.raises(InvalidScenarioError, match=msg):
         Scenario(workspace=WS, cracks=CrackNetwork.from_lists(
             [[(1, 1), (2, 2)], [(4, 1.2), (4.9, 1.2)]]))
 

@@ -5,7 +5,7 @@ the same mission, service every crack in it with a narrow tool (radius ``a``).
 
 >>> import doublecover as dc
 >>> scenario = dc.Scenario.default_demo(seed=1)
->>> plan = dc.plan(scenario, planner="g-mscc")
+>>> plan = dc.plan(scenario, planner="hcmr")
 >>> plan.metrics["sensor_coverage"] >= 0.99
 True
 """
@@ -19,12 +19,14 @@ from doublecover.errors import (
     SolverError,
 )
 from doublecover.scenario import CrackNetwork, RobotParams, Scenario, TeamParams
+from doublecover.trajectory import Plan
 
 __all__ = [
     "CrackNetwork",
     "DoubleCoverError",
     "InfeasiblePlanError",
     "InvalidScenarioError",
+    "Plan",
     "RobotParams",
     "Scenario",
     "SolverError",
@@ -35,7 +37,7 @@ __all__ = [
 __version__ = "0.1.0"
 
 
-def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0):  # type: ignore[no-untyped-def]
+def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0) -> Plan:
     """Plan a double-coverage mission; see :func:`doublecover.pipeline.plan`."""
     from doublecover.pipeline import plan as _plan
 

@@ -103,7 +103,8 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     if p.is_dir():
         raise InvalidScenarioError(f"{p} is a folder, not a crack map")
     if scale is not None and scale <= 0:
-        raise InvalidScenarioError(f"--scale must be a positive number of metres per pixel, got {scale}")
+        raise InvalidScenarioError(
+            f"--scale must be a positive number of metres per pixel, got {scale}")
     robot, team = (RobotParams(), TeamParams()) if config is None else load_config(config)
     ws_poly = None if workspace is None else Scenario.rectangle(*workspace)
     timings: dict[str, float] = {}
@@ -242,7 +243,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from doublecover.trajectory import Plan
 
     plan = Plan.from_file(args.plan)
-    names = ["sim_metrics.json", "simulation.png"] + ([] if args.no_animation else ["simulation.gif"])
+    names = ["sim_metrics.json", "simulation.png"]
+    if not args.no_animation:
+        names.append("simulation.gif")
     _out_files(Path(args.out), names, args.force)
     result = simulate_plan(plan, dt=args.dt, horizon=args.horizon)
     written = write_simulation_outputs(result, Path(args.out), animation=not args.no_animation)
@@ -278,7 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="planner (default: %(default)s)")
         sp.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
         sp.add_argument("--out", required=default_out is None, default=default_out,
-                        help="output folder" + (f" (default: {default_out})" if default_out else ""))
+                        help="output folder"
+                        + (f" (default: {default_out})" if default_out else ""))
         sp.add_argument("--force", action="store_true", help="overwrite existing output files")
 
     sp = sub.add_parser("plan", help="plan a mission on a crack map or scenario file")

@@ -230,11 +230,11 @@ def _links(decomposition: Decomposition, crack_graph: CrackGraph, *, r: float
         near = np.flatnonzero(shapely.distance(reeb_pts, lines) <= r + tol)
         vm_xy = crack_graph.nodes[vm]
         if len(near) == 0:
-            d = np.linalg.norm(vm_xy[:, None, :] - reeb[None, :, :], axis=2)
-            i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-            best[vm[i]] = (float(d[i, j]), int(j))
+            dd = np.linalg.norm(vm_xy[:, None, :] - reeb[None, :, :], axis=2)
+            a, b = np.unravel_index(int(np.argmin(dd)), dd.shape)
+            best[vm[int(a)]] = (float(dd[a, b]), int(b))
             continue
-        for j in near:
+        for j in near.tolist():
             d = np.linalg.norm(vm_xy - reeb[j], axis=1)
             i = int(np.argmin(d))
             if vm[i] not in best or d[i] < best[vm[i]][0]:
@@ -247,7 +247,8 @@ def _links(decomposition: Decomposition, crack_graph: CrackGraph, *, r: float
     return sorted((n_w + c_node, j) for j, (_, c_node) in by_reeb.items())
 
 
-def _connect_components(sim: nx.MultiGraph, workspace: Polygon) -> list[tuple[int, int, np.ndarray]]:
+def _connect_components(sim: nx.MultiGraph, workspace: Polygon
+                        ) -> list[tuple[int, int, np.ndarray]]:
     """Transit edges joining the components of ``sim`` along a minimum spanning tree."""
     comps = [sorted(c) for c in nx.connected_components(sim)]
     if len(comps) <= 1:
@@ -261,7 +262,7 @@ def _connect_components(sim: nx.MultiGraph, workspace: Polygon) -> list[tuple[in
             a, b = np.unravel_index(int(np.argmin(d)), d.shape)
             tree.add_edge(i, j, weight=float(d[a, b]), pair=(comps[i][a], comps[j][b]))
     out = []
-    for i, j, data in sorted(nx.minimum_spanning_edges(tree, data=True), key=lambda t: t[:2]):
+    for _, _, data in sorted(nx.minimum_spanning_edges(tree, data=True), key=lambda t: t[:2]):
         u, v = data["pair"]
         out.append((u, v, free_path(sim.nodes[u]["pos"], sim.nodes[v]["pos"], workspace)))
     return out

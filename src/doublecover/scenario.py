@@ -114,10 +114,12 @@ class TeamParams:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, (int, np.integer)):
             raise InvalidScenarioError(f"team.n_robots must be an integer, got {self.n_robots!r}")
         if self.n_robots < 1:
-            raise InvalidScenarioError(f"the team needs at least one robot, got N = {self.n_robots}")
+            raise InvalidScenarioError(
+                f"the team needs at least one robot, got N = {self.n_robots}")
         if (isinstance(self.alpha, bool) or not isinstance(self.alpha, (int, float))
                 or not math.isfinite(self.alpha) or self.alpha < 0):
-            raise InvalidScenarioError(f"team.alpha must be a finite number >= 0, got {self.alpha!r}")
+            raise InvalidScenarioError(
+                f"team.alpha must be a finite number >= 0, got {self.alpha!r}")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TeamParams:
@@ -150,7 +152,8 @@ class CrackNetwork:
         for i, pl in enumerate(self.polylines):
             xy = np.asarray(pl, dtype=float)
             if xy.ndim != 2 or xy.shape[1] != 2:
-                raise InvalidScenarioError(f"crack {i} must be a (K, 2) array of points, got shape {xy.shape}")
+                raise InvalidScenarioError(
+                    f"crack {i} must be a (K, 2) array of points, got shape {xy.shape}")
             if not np.all(np.isfinite(xy)):
                 bad = xy[~np.all(np.isfinite(xy), axis=1)][0]
                 raise InvalidScenarioError(f"crack {i} has a non-finite coordinate {tuple(bad)}")
@@ -237,7 +240,8 @@ class Scenario:
             sp = np.asarray(self.start_poses, dtype=float)
             if sp.shape != (self.team.n_robots, 3) or not np.all(np.isfinite(sp)):
                 raise InvalidScenarioError(
-                    f"start_poses must be a finite ({self.team.n_robots}, 3) array, got shape {sp.shape}")
+                    f"start_poses must be a finite ({self.team.n_robots}, 3) array, "
+                    f"got shape {sp.shape}")
             object.__setattr__(self, "start_poses", sp)
         if not math.isfinite(self.sweep_angle):
             raise InvalidScenarioError("sweep_angle must be finite")
@@ -304,7 +308,8 @@ class Scenario:
             cracks=cracks,
             robot=RobotParams.from_dict(data.get("robot") or {}),
             team=TeamParams.from_dict(data.get("team") or {}),
-            start_poses=None if data.get("start_poses") is None else np.asarray(data["start_poses"], float),
+            start_poses=(None if data.get("start_poses") is None
+                         else np.asarray(data["start_poses"], float)),
             sweep_angle=float(data.get("sweep_angle", 0.0)),
             name=str(data.get("name", "scenario")),
         )
@@ -335,7 +340,8 @@ def read_mapping_file(path: str | Path) -> dict[str, Any]:
         data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InvalidScenarioError(f"{p} is not valid {'JSON' if p.suffix == '.json' else 'YAML'}: {first}") from None
+        kind = "JSON" if p.suffix.lower() == ".json" else "YAML"
+        raise InvalidScenarioError(f"{p} is not valid {kind}: {first}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -353,4 +359,5 @@ def load_config(path: str | Path) -> tuple[RobotParams, TeamParams]:
     if unknown:
         raise InvalidScenarioError(
             f"unknown section(s) in {path}: {', '.join(sorted(unknown))} (allowed: robot, team)")
-    return RobotParams.from_dict(data.get("robot") or {}), TeamParams.from_dict(data.get("team") or {})
+    return (RobotParams.from_dict(data.get("robot") or {}),
+            TeamParams.from_dict(data.get("team") or {}))

@@ -225,7 +225,8 @@ class Plan:
         try:
             scenario = Scenario.from_dict(data["scenario"])
             robots = tuple(
-                RobotPath(tuple(Segment.from_dict(s) for s in r["segments"])) for r in data["robots"])
+                RobotPath(tuple(Segment.from_dict(s) for s in r["segments"]))
+                for r in data["robots"])
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, InvalidScenarioError):
                 raise
@@ -242,7 +243,8 @@ class Plan:
         except OSError as exc:
             raise InvalidScenarioError(f"cannot read {p}: {exc.strerror or exc}") from None
         except json.JSONDecodeError as exc:
-            raise InvalidScenarioError(f"{p} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
+            raise InvalidScenarioError(
+                f"{p} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
         if not isinstance(data, dict):
             raise InvalidScenarioError(f"{p} is not a doublecover plan")
         return cls.from_dict(data)

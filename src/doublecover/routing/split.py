@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from shapely.geometry import Polygon
 
 from doublecover.graphs import free_path
 from doublecover.routing.realise import CONNECTION, Chain
@@ -48,7 +49,8 @@ class Split:
 
 
 def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float,
-                start_positions: np.ndarray | None = None, workspace=None) -> Split:
+                start_positions: np.ndarray | None = None,
+                workspace: Polygon | None = None) -> Split:
     """Cut ``chain`` into ``n_robots`` time-balanced paths.
 
     Parameters
@@ -80,7 +82,8 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
     >>> works = tuple(lane(0.4 * i) for i in range(6))
     >>> joints = tuple(Segment(Mode.EXPLORE, np.vstack([a.xy[-1], b.xy[0]]))
     ...                for a, b in zip(works, works[1:] + works[:1]))
-    >>> s = split_chain(Chain(works, joints, (HOP,) * 6), n_robots=2, robot=RobotParams(), alpha=0.1)
+    >>> chain = Chain(works, joints, (HOP,) * 6)
+    >>> s = split_chain(chain, n_robots=2, robot=RobotParams(), alpha=0.1)
     >>> sum(len([g for g in p.segments if g.length > 0.5]) for p in s.robots)
     6
     """
@@ -155,15 +158,15 @@ def _best_cuts(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *
         c0 = int(c0) % n
         targets = S[c0 + n + 1] + T * np.arange(1, k) / k
         cuts = np.concatenate([[c0], np.searchsorted(S, targets, side="right") - 2 - n])
-        cuts = _make_increasing(cuts, n)
-        if cuts is None:
+        start = _make_increasing(cuts, n)
+        if start is None:
             continue
-        cuts = _descend(cuts, seg_time, jl3, alpha, n)
-        obj = objective(cuts)
+        found = _descend(start, seg_time, jl3, alpha, n)
+        obj = objective(found)
         if obj < best_obj - 1e-12:
-            best_obj, best = obj, cuts
+            best_obj, best = obj, found
     if best is None:  # pragma: no cover - k <= n always admits one start
-        best = np.arange(k)
+        return list(range(k))
     return sorted(int(c) % n for c in best)
 
 
@@ -210,7 +213,8 @@ def _descend(cuts: np.ndarray, seg_time, jl3: np.ndarray, alpha: float, n: int) 
     return cuts
 
 
-def _assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace) -> list[list[Segment]]:
+def _assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Polygon | None
+                   ) -> list[list[Segment]]:
     """Give each robot the sub-path whose start is cheapest to reach, plus the approach."""
     firsts = [p[0].xy[0] if p else None for p in paths]
     cost = np.array([[0.0 if f is None else float(np.linalg.norm(s[:2] - f)) for f in firsts]
