@@ -515,6 +515,10 @@ def decompose(
     return Decomposition(sensed, free, cells, reeb_pos, float(r))
 
 
+def _lane_geometry(lane: np.ndarray) -> shapely.Geometry:
+    return LineString(lane) if lane[1, 1] > lane[0, 1] else Point(lane[0])
+
+
 def _inside(workspace: Polygon, lanes: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     """Lanes clipped to W itself.
 
@@ -592,17 +596,25 @@ def _slice(poly: Polygon, x: float) -> tuple[float, float] | None:
     return float(b[1]), float(b[3])
 
 
-def _band_lane(poly: Polygon, x0: float, x1: float, r: float, depth: int) -> list[np.ndarray]:
-    """Lanes covering the part of ``poly`` in the band [x0, x1] (bisecting if needed)."""
+def _band_lane(poly: Polygon, x0: float, x1: float, r: float
+               ) -> tuple[np.ndarray | None, bool]:
+    """The lane at the centre of band [x0, x1] and whether it was clamped.
+
+    The lane spans the band's y-extent shortened at both ends by
+    ``sqrt(r_eff^2 - h^2)``, never shorter than a point at mid-height, and
+    clamped to the cell's slice at its abscissa.  Unclamped, it is within
+    ``r_eff`` of every point of the band's bounding rectangle; clamped, the
+    caller checks the band's coverage.  None when the band holds no area.
+    """
     h = 0.5 * (x1 - x0)
     xc = 0.5 * (x0 + x1)
     band = shapely.clip_by_rect(poly, x0, poly.bounds[1] - 1.0, x1, poly.bounds[3] + 1.0)
-    if band.is_empty:
-        return []
+    if band.is_empty or band.area <= 0:
+        return None, False
     _, ymin, _, ymax = band.bounds
     sl = _slice(poly, xc)
     if sl is None:
-        return [] if band.area <= 0 else _band_split(poly, x0, x1, r, depth)
+        return None, True
     a, b = sl
     s = math.sqrt(max((r * (1.0 - R_MARGIN)) ** 2 - h * h, 0.0))
     lo_t, hi_t = ymin + s, ymax - s
@@ -610,23 +622,7 @@ def _band_lane(poly: Polygon, x0: float, x1: float, r: float, depth: int) -> lis
         lo_t = hi_t = 0.5 * (ymin + ymax)
     # Clamping to the slice keeps the lane inside the cell (and so in W).
     lo, hi = min(max(lo_t, a), b), min(max(hi_t, a), b)
-    lane = np.array([[xc, lo], [xc, hi]])
-    if lo == lo_t and hi == hi_t:
-        # Not clamped: the lane, shortened by s at both ends, is within r_eff
-        # of every point of the band's bounding rectangle.
-        return [lane]
-    # The cell is monotone but not convex: the band reaches higher or lower
-    # than the lane's own slice allows.  Check coverage, bisect if it fails.
-    geom = LineString(lane) if hi > lo else Point(lane[0])
-    rest = band.difference(geom.buffer(r, quad_segs=QUAD_SEGS))
-    if rest.area <= 1e-9 * max(band.area, 1e-12) or depth >= MAX_BISECT:
-        return [lane]
-    return _band_split(poly, x0, x1, r, depth)
-
-
-def _band_split(poly: Polygon, x0: float, x1: float, r: float, depth: int) -> list[np.ndarray]:
-    xm = 0.5 * (x0 + x1)
-    return _band_lane(poly, x0, xm, r, depth + 1) + _band_lane(poly, xm, x1, r, depth + 1)
+    return np.array([[xc, lo], [xc, hi]]), not (lo == lo_t and hi == hi_t)
 
 
 def cell_lanes(polygon: Polygon, *, r: float, h_max: float | None = None) -> tuple[np.ndarray, ...]:
@@ -636,8 +632,11 @@ def cell_lanes(polygon: Polygon, *, r: float, h_max: float | None = None) -> tup
     equal width; lane i runs along its band's centre over the band's y-extent
     shortened at both ends by ``sqrt(r_eff^2 - h^2)`` (h = band half-width,
     r_eff slightly below r) but never shorter than a point at mid-height, and
-    clamped to the cell's own slice.  Where a non-convex cell makes that
-    lane miss part of its band, the band is bisected.
+    clamped to the cell's own slice.  A clamped lane may miss part of its
+    band (a steep or curved boundary); the band is then checked against the
+    footprints of its own lane *and its neighbours'* (a steep wall falling
+    away from one lane is swept by the next one), and bisected only if
+    something is still uncovered.
 
     Parameters
     ----------
@@ -662,14 +661,47 @@ def cell_lanes(polygon: Polygon, *, r: float, h_max: float | None = None) -> tup
     """
     if h_max is None:
         h_max = H_MAX_FRACTION * r
-    x0, _, x1, _ = polygon.bounds
+    x0, y0, x1, y1 = polygon.bounds
     width = x1 - x0
     n = max(1, math.ceil(width / (2.0 * h_max) - 1e-12))
     edges = np.linspace(x0, x1, n + 1)
-    lanes: list[np.ndarray] = []
-    for k in range(n):
-        lanes.extend(_band_lane(polygon, float(edges[k]), float(edges[k + 1]), r, 0))
-    return tuple(lanes)
+    bands: list[tuple[float, float, int]] = [(float(edges[k]), float(edges[k + 1]), 0)
+                                             for k in range(n)]
+    memo: dict[tuple[float, float], tuple[np.ndarray | None, bool]] = {}
+
+    def lane_of(band: tuple[float, float, int]) -> tuple[np.ndarray | None, bool]:
+        key = (band[0], band[1])
+        if key not in memo:
+            memo[key] = _band_lane(polygon, band[0], band[1], r)
+        return memo[key]
+
+    def reach(lane: np.ndarray | None) -> shapely.Geometry:
+        if lane is None:
+            return Polygon()
+        return _lane_geometry(lane).buffer(r, quad_segs=QUAD_SEGS)
+
+    for _ in range(MAX_BISECT):
+        results = [lane_of(b) for b in bands]
+        split: list[int] = []
+        for k, (band, (_, clamped)) in enumerate(zip(bands, results, strict=True)):
+            if not clamped or band[2] >= MAX_BISECT:
+                continue
+            part = shapely.clip_by_rect(polygon, band[0], y0 - 1.0, band[1], y1 + 1.0)
+            near = [results[i][0] for i in (k - 1, k, k + 1) if 0 <= i < len(bands)]
+            rest = part.difference(shapely.union_all([reach(ln) for ln in near]))
+            if rest.area > 1e-9 * max(part.area, 1e-12):
+                split.append(k)
+        if not split:
+            break
+        new: list[tuple[float, float, int]] = []
+        for k, band in enumerate(bands):
+            if k in split:
+                xm = 0.5 * (band[0] + band[1])
+                new += [(band[0], xm, band[2] + 1), (xm, band[1], band[2] + 1)]
+            else:
+                new.append(band)
+        bands = new
+    return tuple(lane for lane, _ in (lane_of(b) for b in bands) if lane is not None)
 
 
 # ---------------------------------------------------------------------------
