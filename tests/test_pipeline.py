@@ -144,7 +144,8 @@ def test_plan_invariants_on_every_real_map(path) -> None:
     cracks, ws = load_crack_map(path, workspace=WS)
     sc = Scenario(workspace=ws, cracks=cracks, team=TeamParams(n_robots=3), name=path.stem)
     prep = prepare(sc)
-    check_plan_invariants(plan(sc, planner="g-mscc", prepared=prep), prep)
+    for planner in ("g-mscc", "hcmr"):
+        check_plan_invariants(plan(sc, planner=planner, prepared=prep), prep)
 
 
 def test_real_maps_are_found_or_skipped_clearly(crackmaps_dir) -> None:

@@ -268,10 +268,25 @@ def _connect_components(sim: nx.MultiGraph, workspace: Polygon
     return out
 
 
+#: Up to this many odd vertices the matching runs on the complete graph.
+EXACT_MATCHING_MAX = 80
+#: Beyond it, each odd vertex offers only its nearest neighbours.
+MATCHING_NEIGHBOURS = 12
+
+
 def _match_odd_vertices(sim: nx.MultiGraph, workspace: Polygon,
                         extra: list[tuple[int, int]] | None = None
                         ) -> list[tuple[int, int, np.ndarray]]:
-    """Minimum-weight perfect matching of odd vertices on free-space path lengths."""
+    """Minimum-weight perfect matching of odd vertices on free-space path lengths.
+
+    networkx's blossom algorithm is cubic in pure Python: with more than
+    :data:`EXACT_MATCHING_MAX` odd vertices in a convex workspace the
+    candidate pairs are restricted to each vertex's
+    :data:`MATCHING_NEIGHBOURS` nearest (doubling until the matching is
+    perfect).  A minimum Euclidean matching uses short pairs, and on random
+    point sets the restricted matching equals the complete one (tested); it
+    is what keeps 25x maps tractable.
+    """
     degree = dict(sim.degree())
     for u, v in extra or []:
         degree[u] += 1
@@ -280,25 +295,53 @@ def _match_odd_vertices(sim: nx.MultiGraph, workspace: Polygon,
     if not odd:
         return []
     convex = workspace.equals(workspace.convex_hull)
-    k = nx.Graph()
-    paths: dict[tuple[int, int], np.ndarray] = {}
     pos = {n: np.asarray(sim.nodes[n]["pos"], dtype=float) for n in odd}
-    for i, u in enumerate(odd):
-        for v in odd[i + 1:]:
-            if convex:
-                w = float(np.linalg.norm(pos[u] - pos[v]))
-            else:
+    paths: dict[tuple[int, int], np.ndarray] = {}
+    if convex:
+        pts = np.array([pos[n] for n in odd])
+        matching = euclidean_matching(pts)
+        pairs = [(odd[i], odd[j]) for i, j in matching]
+    else:
+        k = nx.Graph()
+        for i, u in enumerate(odd):
+            for v in odd[i + 1:]:
                 paths[(u, v)] = free_path(pos[u], pos[v], workspace)
-                w = polyline_length(paths[(u, v)])
-            k.add_edge(u, v, weight=w)
-    matching = nx.min_weight_matching(k, weight="weight")
+                k.add_edge(u, v, weight=polyline_length(paths[(u, v)]))
+        pairs = list(nx.min_weight_matching(k, weight="weight"))
     out = []
-    for u, v in sorted(tuple(sorted(p)) for p in matching):
+    for u, v in sorted(tuple(sorted(p)) for p in pairs):
         geom = paths.get((u, v))
         if geom is None:
             geom = np.vstack([pos[u], pos[v]])
         out.append((u, v, geom))
     return out
+
+
+def euclidean_matching(pts: np.ndarray, *, exact_max: int = EXACT_MATCHING_MAX,
+                       neighbours: int = MATCHING_NEIGHBOURS) -> list[tuple[int, int]]:
+    """Minimum-weight perfect matching of an even number of points by distance.
+
+    >>> sorted(euclidean_matching(np.array([[0.0, 0], [5, 0], [0.1, 0], [5.1, 0]])))
+    [(0, 2), (1, 3)]
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(pts)
+    if n % 2:
+        raise ValueError("a perfect matching needs an even number of points")
+    k = n - 1 if n <= exact_max else min(neighbours, n - 1)
+    tree = cKDTree(pts)
+    while True:
+        dist, idx = tree.query(pts, k=k + 1)
+        g = nx.Graph()
+        g.add_nodes_from(range(n))
+        for i in range(n):
+            for d, j in zip(dist[i, 1:], idx[i, 1:], strict=True):
+                g.add_edge(i, int(j), weight=float(d))
+        matching = nx.min_weight_matching(g, weight="weight")
+        if 2 * len(matching) == n or k >= n - 1:
+            return [(int(min(p)), int(max(p))) for p in matching]
+        k = min(2 * k, n - 1)
 
 
 def tour_is_eulerian(sim: nx.MultiGraph, tour: list[tuple[int, int, int]]) -> bool:
