@@ -104,6 +104,13 @@ def check_invariants(d: Decomposition, workspace: Polygon, r: float) -> None:
     assert pos.shape == (d.n_reeb_vertices, 2)
     used = set()
     w_cover = workspace.buffer(1e-7)
+    reach = shapely.union_all(
+        [
+            (LineString(ln) if ln[1, 1] > ln[0, 1] else Point(ln[0])).buffer(r, quad_segs=16)
+            for c in d.cells
+            for ln in c.lanes
+        ]
+    )
     for c in d.cells:
         p = c.polygon
         assert isinstance(p, Polygon) and p.is_valid and p.area > 0
@@ -116,7 +123,6 @@ def check_invariants(d: Decomposition, workspace: Polygon, r: float) -> None:
         assert c.left != c.right
         used.update((c.left, c.right))
         # Lanes: vertical, ordered by x, inside the cell (hence inside W) ...
-        assert c.lanes
         xs = [lane[0, 0] for lane in c.lanes]
         assert xs == sorted(xs)
         cell_cover = p.buffer(1e-7)
@@ -125,13 +131,8 @@ def check_invariants(d: Decomposition, workspace: Polygon, r: float) -> None:
             assert lane[0, 0] == lane[1, 0] and lane[0, 1] <= lane[1, 1]
             g = LineString(lane) if lane[1, 1] > lane[0, 1] else Point(lane[0])
             assert cell_cover.covers(g) and w_cover.covers(g)
-        # ... and every point of the cell is within r of one of them.
-        reach = shapely.union_all(
-            [
-                (LineString(ln) if ln[1, 1] > ln[0, 1] else Point(ln[0])).buffer(r, quad_segs=16)
-                for ln in c.lanes
-            ]
-        )
+        # ... and every point of the cell is within r of a lane (its own, or
+        # a neighbour's where lanes are shared).
         assert p.difference(reach).area <= 1e-6 * p.area + 1e-14, f"cell {c.id} not covered"
     assert used == set(range(d.n_reeb_vertices))
 
@@ -421,3 +422,30 @@ def test_realistic_map_is_fast() -> None:
         decompose(RECT, lines, r=R)
         times.append(time.perf_counter() - t)
     assert float(np.median(times)) < 0.3
+
+
+def test_per_cell_lanes_cover_each_cell_on_their_own() -> None:
+    """With sharing off, every cell has lanes and is covered by them alone."""
+    rng = np.random.default_rng(4)
+    lines = [np.cumsum(rng.normal(0, 0.15, (8, 2)), axis=0) + rng.uniform(0.8, 3.8, 2)
+             for _ in range(6)]
+    lines = [np.clip(ln, 0.05, 4.45) for ln in lines]
+    d = decompose(RECT, lines, r=R, share_lanes=False)
+    for c in d.cells:
+        assert c.lanes
+        reach = shapely.union_all([(LineString(ln) if ln[1, 1] > ln[0, 1] else Point(ln[0]))
+                                   .buffer(R, quad_segs=16) for ln in c.lanes])
+        assert c.polygon.difference(reach).area <= 1e-6 * c.polygon.area + 1e-14
+
+
+def test_sharing_never_adds_lanes() -> None:
+    rng = np.random.default_rng(5)
+    lines = [np.cumsum(rng.normal(0, 0.2, (10, 2)), axis=0) + rng.uniform(0.8, 3.8, 2)
+             for _ in range(8)]
+    lines = [np.clip(ln, 0.05, 4.45) for ln in lines]
+    shared = decompose(RECT, lines, r=R)
+    own = decompose(RECT, lines, r=R, share_lanes=False)
+    n_shared = sum(len(c.lanes) for c in shared.cells)
+    n_own = sum(len(c.lanes) for c in own.cells)
+    assert n_shared <= n_own
+    check_invariants(shared, RECT, R)

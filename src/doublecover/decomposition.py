@@ -340,6 +340,7 @@ def decompose(
     *,
     r: float,
     h_max: float | None = None,
+    share_lanes: bool = True,
 ) -> Decomposition:
     """Regions A_c, A_w, boustrophedon cells of A_w, their lanes and the Reeb graph.
 
@@ -354,6 +355,14 @@ def decompose(
         Sensing radius [m].
     h_max : float, optional
         Largest lane half-spacing [m], default ``0.95 * r``; must be < r.
+    share_lanes : bool
+        After every cell got lanes covering it, drop (longest first) each
+        lane whose footprint adds nothing to the coverage of A_w, so that a
+        cell may rely on a neighbour's lane: the thin slivers that close
+        critical points cut off a curved crack dilation otherwise cost
+        several full-height lanes.  Every point of A_w stays within r of
+        some lane; a cell may end with no lane of its own.  False keeps the
+        classic per-cell lanes.
 
     Returns
     -------
@@ -502,17 +511,54 @@ def decompose(
     reeb_pos = np.array([exact[k] for k in keys], dtype=float).reshape(-1, 2)
 
     raw_cells.sort(key=lambda c: (c[0].bounds[0], c[0].bounds[1], c[0].bounds[3]))
+    lane_sets = [_inside(workspace, cell_lanes(poly, r=r, h_max=h_max)) for poly, _, _ in raw_cells]
+    if share_lanes:
+        lane_sets = _prune_shared(lane_sets, free, r=r)
     cells = tuple(
         Cell(
             id=n,
             polygon=poly,
             left=index[rounded(lk)],
             right=index[rounded(rk)],
-            lanes=_inside(workspace, cell_lanes(poly, r=r, h_max=h_max)),
+            lanes=lane_sets[n],
         )
         for n, (poly, lk, rk) in enumerate(raw_cells)
     )
     return Decomposition(sensed, free, cells, reeb_pos, float(r))
+
+
+def _prune_shared(lane_sets: list[tuple[np.ndarray, ...]], free: shapely.Geometry, *, r: float
+                  ) -> list[tuple[np.ndarray, ...]]:
+    """Remove lanes (longest first) whose footprint in A_w others already cover.
+
+    The footprints use ``r_eff`` like the lanes' own construction, so a
+    removal never opens a gap that a polygonal r-buffer check would see.
+    """
+    r_eff = (1.0 - R_MARGIN) * r
+    flat = [(c, k, ln) for c, lanes in enumerate(lane_sets) for k, ln in enumerate(lanes)]
+    if len(flat) < 2:
+        return lane_sets
+    geoms = [_lane_geometry(ln).buffer(r_eff, quad_segs=QUAD_SEGS) for _, _, ln in flat]
+    tree = shapely.STRtree(geoms)
+    alive = np.ones(len(flat), dtype=bool)
+    length = np.array([float(ln[1, 1] - ln[0, 1]) for _, _, ln in flat])
+    shapely.prepare(free)
+    for i in sorted(range(len(flat)), key=lambda i: (-length[i], i)):
+        own = geoms[i].intersection(free)
+        if own.is_empty:
+            alive[i] = False
+            continue
+        others = [j for j in tree.query(geoms[i]) if j != i and alive[j]]
+        if not others:
+            continue
+        rest = own.difference(shapely.union_all([geoms[j] for j in others]))
+        if rest.area <= 1e-9 * own.area:
+            alive[i] = False
+    out: list[list[np.ndarray]] = [[] for _ in lane_sets]
+    for (c, _, ln), keep in zip(flat, alive, strict=True):
+        if keep:
+            out[c].append(ln)
+    return [tuple(ls) for ls in out]
 
 
 def _lane_geometry(lane: np.ndarray) -> shapely.Geometry:

@@ -84,7 +84,7 @@ from shapely.geometry import Polygon
 
 from doublecover.graphs import CELL, CRACK, TRANSIT
 from doublecover.routing import PlanningProblem, RoutingResult, allocate
-from doublecover.routing.realise import _cell_variants, _crack_variants
+from doublecover.routing.realise import _cell_variants, _crack_variants, has_work
 
 __all__ = [
     "CmsSegment",
@@ -1059,7 +1059,8 @@ class TourCoster:
         t = self.table
         nv = 4
         n_e = len(t)
-        self.is_item = np.array([k != TRANSIT for k in t.kinds])
+        self.is_item = np.array([has_work(sim[u][v][k], problem.decomposition)
+                                 for u, v, k in t.triples])
         starts = np.full((n_e, nv, 2), np.nan)
         ends = np.full((n_e, nv, 2), np.nan)
         hop_sum = np.zeros((n_e, nv))

@@ -110,6 +110,13 @@ def _crack_variants(crack_graph: CrackGraph, k: int, edge_id: int) -> list[_Vari
     return [_Variant(s.xy[0], s.xy[-1], (s,), ()) for s in (fwd, bwd)]
 
 
+def has_work(data: dict, decomposition: Decomposition) -> bool:
+    """False for transit edges and for cells left without lanes of their own."""
+    if data["kind"] == TRANSIT:
+        return False
+    return data["kind"] != CELL or bool(decomposition.cells[data["cell"]].lanes)
+
+
 def item_variants(data: dict, *, decomposition: Decomposition, crack_graph: CrackGraph,
                   cache: dict | None = None) -> list[_Variant]:
     """The realisation variants of one cell or crack edge of G_sim (memoised in ``cache``)."""
@@ -159,7 +166,8 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
     transit_at: list[int] = []
     for t, (u, v, key) in enumerate(tour):
         data = sim[u][v][key]
-        if data["kind"] == TRANSIT:
+        if data["kind"] == TRANSIT or not has_work(data, decomposition):
+            # A cell whose lanes were shared away is only passed through.
             transit_at.append(t)
             continue
         items.append(item_variants(data, decomposition=decomposition, crack_graph=crack_graph,
