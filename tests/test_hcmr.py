@@ -129,7 +129,7 @@ def test_coster_equals_allocate_single_robot(prob):
     tours += list(hcmr_tours(prob, rng=0).tours)[:4]
     ev = TourCoster(prob).evaluate(tours)
     for k, tour in enumerate(tours):
-        a = allocate(prob1, tour)
+        a = allocate(prob1, tour, merge_cells=False)
         assert ev["closed"][k] == pytest.approx(a.chain.length, rel=1e-12, abs=1e-9)
         assert ev["single"][k] == pytest.approx(sum(r.length for r in a.split.robots),
                                                 rel=1e-12, abs=1e-9)

@@ -12,8 +12,10 @@ from collections import Counter
 import networkx as nx
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from shapely.geometry import LineString, Point
 
 from conftest import crackmap_paths
 from doublecover.cracks.generator import generate_crack_network
@@ -72,22 +74,42 @@ def test_gsim_is_connected_and_eulerian_and_holds_every_edge() -> None:
     assert len(set(ids)) == len(ids)
 
 
-def test_realised_tour_holds_every_lane_and_crack_edge_once() -> None:
+@pytest.mark.parametrize("merge", [False, True])
+def test_realised_tour_holds_every_lane_and_crack_edge_once(merge: bool) -> None:
     prep = prepare(generated(2))
     pr = prep.problem
     tour = scc_tour(pr.graphs.sim)
     assert tour_is_eulerian(pr.graphs.sim, tour)
-    alloc = allocate(pr, tour)
-    chain = alloc.chain
+    chain = allocate(pr, tour, merge_cells=merge).chain
     by_edge = Counter(w.edge for w in chain.works)
     for _, _, d in pr.graphs.sim.edges(data=True):
-        if d["kind"] == CELL:
+        if d["kind"] == CELL and not merge:
             assert by_edge[d["id"]] == len(pr.decomposition.cells[d["cell"]].lanes)
         elif d["kind"] == CRACK:
             assert by_edge[d["id"]] == 1
+    # Merged runs re-lane their cells: what matters is that A_w stays covered.
+    r = pr.scenario.robot.r
+    lanes = [w.xy for w in chain.works if w.mode is Mode.EXPLORE]
+    reach = shapely.union_all([shapely.buffer(LineString(xy) if np.ptp(xy[:, 1]) > 0
+                                              else Point(xy[0]), r, quad_segs=16)
+                               for xy in lanes])
+    free = pr.decomposition.free
+    assert free.difference(reach).area <= 1e-6 * free.area
     for k, (w, j) in enumerate(zip(chain.works, chain.joints, strict=True)):
         np.testing.assert_allclose(w.xy[-1], j.xy[0])
         np.testing.assert_allclose(j.xy[-1], chain.works[(k + 1) % len(chain)].xy[0])
+
+
+def test_merging_runs_of_cells_never_lengthens_the_sweep() -> None:
+    pr = prepare(generated(8)).problem
+    tour = scc_tour(pr.graphs.sim)
+    own = allocate(pr, tour, merge_cells=False).chain
+    merged = allocate(pr, tour, merge_cells=True).chain
+
+    def lane_length(chain) -> float:
+        return sum(w.length for w in chain.works if w.mode is Mode.EXPLORE)
+
+    assert lane_length(merged) <= lane_length(own) + 1e-9
 
 
 @pytest.mark.parametrize("planner, n", [("g-mscc", 3), ("g-mscc", 1), ("scc", 1)])

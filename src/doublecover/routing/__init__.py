@@ -87,12 +87,15 @@ class Allocation:
     split: Split
 
 
-def allocate(problem: PlanningProblem, tour: Tour) -> Allocation:
-    """Realise ``tour`` and split it among the team (the shared back end of planners)."""
+def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True) -> Allocation:
+    """Realise ``tour`` and split it among the team (the shared back end of planners).
+
+    ``merge_cells`` is passed to :func:`~doublecover.routing.realise.realise_tour`.
+    """
     sc = problem.scenario
     chain = realise_tour(tour, problem.graphs.sim, decomposition=problem.decomposition,
                          crack_graph=problem.crack_graph, workspace=sc.workspace,
-                         cache=problem.cache)
+                         cache=problem.cache, merge_cells=merge_cells)
     split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
                         start_positions=problem.start_positions(), workspace=sc.workspace)
     return Allocation(tuple(tour), chain, split)

@@ -1286,7 +1286,7 @@ def hcmr_tours(problem: PlanningProblem, *, rng: np.random.Generator | int | Non
 
 def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
               max_allocations: int = 8, restrict_to_bounded: bool = True,
-              **search: Any) -> RoutingResult:
+              merge_cells: bool = True, **search: Any) -> RoutingResult:
     """HCMR planner: regulated tours, Morse-bounded set, best balanced split.
 
     Parameters
@@ -1300,6 +1300,11 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
     restrict_to_bounded : bool
         Choose only among Morse-bounded tours (the paper's set P) when it
         is not empty; otherwise among all candidates.
+    merge_cells : bool
+        Realise runs of continuously attached cells as one sweep region
+        (:func:`~doublecover.routing.realise.realise_tour`).  The candidates
+        are ranked by the per-cell realisation (:class:`TourCoster`) either
+        way; False makes the plan's length exactly the coster's.
     **search
         Passed to :func:`hcmr_tours`.
 
@@ -1324,7 +1329,7 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
     pool.sort(key=lambda i: (float(ev["single"][i]), i))
     best = None
     for i in pool[:max_allocations]:
-        alloc = allocate(problem, tours[i])
+        alloc = allocate(problem, tours[i], merge_cells=merge_cells)
         if best is None or alloc.split.objective < best[1].split.objective - 1e-12:
             best = (i, alloc)
     assert best is not None

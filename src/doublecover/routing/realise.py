@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -136,7 +137,7 @@ def item_variants(data: dict, *, decomposition: Decomposition, crack_graph: Crac
 
 def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition,
                  crack_graph: CrackGraph, workspace: Polygon | None = None,
-                 cache: dict | None = None) -> Chain:
+                 cache: dict | None = None, merge_cells: bool = True) -> Chain:
     """Realise an Eulerian tour of G_sim as a closed :class:`Chain`.
 
     Parameters
@@ -154,6 +155,14 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
         Memo of the edges' variants, kept across calls on one problem
         (:attr:`PlanningProblem.cache`): building cell sweeps dominates the
         cost of a realisation otherwise.
+    merge_cells : bool
+        Sweep a run of consecutive cells that the tour enters across their
+        shared critical slice, in one x-direction (a continuous attachment,
+        paper III-B), as one region: the union of x-adjacent monotone cells
+        is monotone, and one set of lanes over it saves the lane each cell
+        would add at the shared border.  A run is merged only when its lanes
+        cover everything the cells' own lanes covered.  False realises every
+        cell with its own lanes.
 
     Returns
     -------
@@ -161,8 +170,7 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
         Every cell's lanes and every crack edge exactly once, with the
         variant choices that minimise the total joint length.
     """
-    items: list[list[_Variant]] = []
-    position: list[int] = []  # index in the tour of each work item
+    entries: list[tuple[int, tuple[int, int], dict]] = []  # (tour index, (u, v), data)
     transit_at: list[int] = []
     for t, (u, v, key) in enumerate(tour):
         data = sim[u][v][key]
@@ -170,9 +178,22 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
             # A cell whose lanes were shared away is only passed through.
             transit_at.append(t)
             continue
-        items.append(item_variants(data, decomposition=decomposition, crack_graph=crack_graph,
-                                   cache=cache))
-        position.append(t)
+        entries.append((t, (u, v), data))
+    groups = (_cell_runs(entries, decomposition, cache) if merge_cells
+              else [[e] for e in entries])
+    items: list[list[_Variant]] = []
+    position: list[int] = []  # tour index of the last edge of each work item
+    for group in groups:
+        run = (_run_variants([e[2] for e in group], decomposition, workspace, cache)
+               if len(group) > 1 else None)
+        if run is not None:
+            items.append(run)
+            position.append(group[-1][0])
+            continue
+        for e in group:
+            items.append(item_variants(e[2], decomposition=decomposition,
+                                       crack_graph=crack_graph, cache=cache))
+            position.append(e[0])
     if not items:
         raise ValueError("the tour has no cell or crack edge")
     # Item i's joint gap runs (cyclically) from its tour position to the next item's.
@@ -200,6 +221,108 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
         joints.append(Segment(Mode.TRANSIT, path))
         kinds.append(kind)
     return Chain(tuple(works), tuple(joints), tuple(kinds))
+
+
+def _adjacent(a: Cell, b: Cell, cache: dict | None) -> bool:
+    """True when cells a and b share a piece of a critical slice (not just a point)."""
+    key = ("adjacent", a.id, b.id)
+    if cache is not None and key in cache:
+        return bool(cache[key])
+    shared = a.polygon.boundary.intersection(b.polygon.boundary).length > 1e-6
+    if cache is not None:
+        cache[key] = shared
+    return shared
+
+
+def _cell_runs(entries: list[tuple[int, tuple[int, int], dict]], decomposition: Decomposition,
+               cache: dict | None) -> list[list[tuple[int, tuple[int, int], dict]]]:
+    """Group consecutive tour edges into runs of x-adjacent cells swept one way."""
+    groups: list[list[tuple[int, tuple[int, int], dict]]] = []
+    direction = 0  # +1 rightwards, -1 leftwards, 0 no run yet
+    for entry in entries:
+        t, (u, v), data = entry
+        if groups:
+            pt, (pu, pv), pdata = groups[-1][-1]
+            step = 0
+            if (data["kind"] == CELL and pdata["kind"] == CELL and t == pt + 1 and pv == u):
+                a = decomposition.cells[pdata["cell"]]
+                b = decomposition.cells[data["cell"]]
+                if a.right == pv == b.left and _adjacent(a, b, cache):
+                    step = 1
+                elif a.left == pv == b.right and _adjacent(a, b, cache):
+                    step = -1
+            if step and (direction in (0, step)):
+                groups[-1].append(entry)
+                direction = step
+                continue
+        groups.append([entry])
+        direction = 0
+    return groups
+
+
+def _other_footprints(decomposition: Decomposition, exclude: set[int], near: Any,
+                      cache: dict | None) -> Any:
+    """Union of the r-footprints of the lanes of cells not in ``exclude`` that meet ``near``."""
+    from shapely import STRtree, union_all
+
+    from doublecover.decomposition import _lane_geometry
+
+    key = ("footprints",)
+    if cache is not None and key in cache:
+        geoms, owner, tree = cache[key]
+    else:
+        r = float(decomposition.r)
+        pairs = [(c.id, _lane_geometry(ln).buffer(r, quad_segs=16))
+                 for c in decomposition.cells for ln in c.lanes]
+        owner = [p[0] for p in pairs]
+        geoms = [p[1] for p in pairs]
+        tree = STRtree(geoms)
+        if cache is not None:
+            cache[key] = (geoms, owner, tree)
+    hits = [int(i) for i in tree.query(near) if owner[int(i)] not in exclude]
+    return union_all([geoms[i] for i in hits])
+
+
+def _run_variants(datas: list[dict], decomposition: Decomposition, workspace: Polygon | None,
+                  cache: dict | None) -> list[_Variant] | None:
+    """Variants of one sweep over the union of a run of cells.
+
+    None when merging does not pay (no shorter lanes) or is not safe (the
+    union's lanes would miss part of A_w that the cells' own lanes covered,
+    which other cells may rely on since lanes are shared).
+    """
+    ids = tuple(sorted(d["cell"] for d in datas))
+    key = ("run", ids)
+    if cache is not None and key in cache:
+        return cache[key]
+    from shapely import union_all
+
+    from doublecover.decomposition import _inside, _lane_geometry, cell_lanes
+
+    cells = [decomposition.cells[i] for i in ids]
+    merged = union_all([c.polygon for c in cells])
+    out: list[_Variant] | None = None
+    if merged.geom_type == "Polygon":
+        r = float(decomposition.r)
+        lanes = cell_lanes(merged, r=r)
+        if workspace is not None:
+            lanes = _inside(workspace, lanes)
+        old = union_all([_lane_geometry(ln).buffer(r, quad_segs=16)
+                         for c in cells for ln in c.lanes])
+        new = union_all([_lane_geometry(ln).buffer(r, quad_segs=16) for ln in lanes])
+        # What only these cells' lanes covered (neighbours may lean on them).
+        others = _other_footprints(decomposition, set(ids), old, cache)
+        lost = old.intersection(decomposition.free).difference(others).difference(new).area
+        own_length = sum(float(ln[1, 1] - ln[0, 1]) for c in cells for ln in c.lanes)
+        run_length = sum(float(ln[1, 1] - ln[0, 1]) for ln in lanes)
+        if lost <= 1e-7 * old.area and run_length < own_length:
+            first = cells[0]
+            pseudo = Cell(id=first.id, polygon=merged, left=first.left, right=cells[-1].right,
+                          lanes=lanes)
+            out = _cell_variants(pseudo, datas[0]["id"])
+    if cache is not None:
+        cache[key] = out
+    return out
 
 
 def _best_variants(items: list[list[_Variant]]) -> list[int]:
