@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from doublecover.bench import machine_info
 from doublecover.control.model import OmniRobotModel
 from doublecover.control.mpc import AlignMPC, FollowMPC, MPCSettings, band_line
 from doublecover.control.simulate import example_plan, simulate_plan, write_simulation_outputs
@@ -32,28 +33,18 @@ from doublecover.trajectory import Plan
 
 
 def machine() -> dict[str, str]:
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        import casadi
+    """The shared machine description, plus the solver stack and the commit."""
+    import casadi
 
-        cas = casadi.__version__
-    except ImportError:  # pragma: no cover
-        cas = "?"
+    base = machine_info()
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, check=False).stdout.strip()
     except OSError:
         rev = "?"
-    return {"cpu": cpu, "nproc": str(os.cpu_count()), "python": platform.python_version(),
-            "casadi": cas, "numpy": np.__version__, "platform": platform.platform(),
-            "commit": rev or "?"}
+    return {"cpu": str(base["cpu"]), "nproc": str(base["cores"]), "python": str(base["python"]),
+            "casadi": casadi.__version__, "numpy": np.__version__,
+            "platform": platform.platform(), "commit": rev or "?"}
 
 
 def micro(settings: MPCSettings, n: int = 3000) -> dict[str, float]:

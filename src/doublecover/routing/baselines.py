@@ -49,7 +49,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from scipy.optimize import linear_sum_assignment
 from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
 from doublecover.cracks.graph import CrackGraph, build_crack_graph
@@ -57,7 +56,7 @@ from doublecover.decomposition import GRID, Decomposition, decompose
 from doublecover.graphs import CELL, CRACK, GlobalGraphs, build_global_graphs, free_path
 from doublecover.routing import PlanningProblem, RoutingResult
 from doublecover.routing.realise import realise_tour
-from doublecover.routing.split import split_chain
+from doublecover.routing.split import assign_starts, split_chain
 from doublecover.routing.tours import scc_tour
 from doublecover.scenario import RobotParams
 from doublecover.trajectory import Mode, RobotPath, Segment
@@ -231,29 +230,12 @@ def plan_smscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingRes
         paths.append(segs)
     starts = problem.start_positions()
     if starts is not None:
-        paths = attach_starts(paths, starts, sc.workspace)
+        paths = assign_starts(paths, starts, sc.workspace)
     return RoutingResult(
         tuple(RobotPath(tuple(p)) for p in paths), float(conn),
         info={"regions": "equal-area vertical strips",
               "region_bounds": [[float(v) for v in s.bounds] for s in strips],
               "region_areas_m2": [float(s.area) for s in strips]})
-
-
-def attach_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Polygon
-                  ) -> list[list[Segment]]:
-    """Give each robot (start pose) the path cheapest to reach, plus the approach."""
-    firsts = [p[0].xy[0] if p else None for p in paths]
-    cost = np.array([[0.0 if f is None else float(np.linalg.norm(s[:2] - f)) for f in firsts]
-                     for s in starts])
-    rows, cols = linear_sum_assignment(cost)
-    out: list[list[Segment]] = [[] for _ in range(len(starts))]
-    for r, c in zip(rows, cols, strict=True):
-        path = list(paths[c])
-        f = firsts[c]
-        if path and f is not None and cost[r, c] > 0:
-            path.insert(0, Segment(Mode.TRANSIT, free_path(starts[r][:2], f, workspace)))
-        out[r] = path
-    return out
 
 
 # -------------------------------------------------------------------- mGreedy

@@ -99,7 +99,7 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
              for j in range(k)]
     paths += [[] for _ in range(n_robots - k)]
     if start_positions is not None:
-        paths = _assign_starts(paths, np.asarray(start_positions, float), workspace)
+        paths = assign_starts(paths, np.asarray(start_positions, float), workspace)
     robots = tuple(RobotPath(tuple(p)) for p in paths)
     total = sum(r.length for r in robots)
     makespan = max(r.duration(robot) for r in robots)
@@ -213,9 +213,13 @@ def _descend(cuts: np.ndarray, seg_time, jl3: np.ndarray, alpha: float, n: int) 
     return cuts
 
 
-def _assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Polygon | None
+def assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Polygon | None
                    ) -> list[list[Segment]]:
-    """Give each robot the sub-path whose start is cheapest to reach, plus the approach."""
+    """Give each robot (start pose) the sub-path cheapest to reach, plus the approach.
+
+    A minimum-cost assignment of start positions to sub-path starts (Hungarian
+    method); the approach is a transit segment along a free path.
+    """
     firsts = [p[0].xy[0] if p else None for p in paths]
     cost = np.array([[0.0 if f is None else float(np.linalg.norm(s[:2] - f)) for f in firsts]
                      for s in starts])
@@ -231,4 +235,4 @@ def _assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Po
     return out
 
 
-__all__ = ["CONNECTION", "Split", "split_chain"]
+__all__ = ["CONNECTION", "Split", "assign_starts", "split_chain"]
