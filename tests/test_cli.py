@@ -150,3 +150,21 @@ def test_demo_writes_the_four_files(tmp_path: Path, capsys) -> None:
     assert {p.name for p in out.iterdir()} == {"plan.json", "metrics.json", "plan.png",
                                               "plan.geojson"}
     assert "demo" in stdout
+
+
+@pytest.mark.slow
+def test_simulate_writes_metrics_and_picture(tmp_path: Path, capsys) -> None:
+    crack = geojson(tmp_path / "one.geojson", [[[1.0, 1.0], [1.4, 1.2], [1.8, 1.25]]])
+    plan_dir = tmp_path / "plan"
+    assert run(["plan", str(crack), "--robots", "1", "--planner", "scc",
+                "--out", str(plan_dir)], capsys)[0] == 0
+    sim = tmp_path / "sim"
+    code, stdout, _ = run(["simulate", str(plan_dir / "plan.json"), "--out", str(sim),
+                           "--no-animation"], capsys)
+    assert code == 0 and "filling coverage" in stdout
+    m = json.loads((sim / "sim_metrics.json").read_text())
+    assert m["filling_coverage"] >= 0.95 and m["failed_solves"] == 0
+    assert (sim / "simulation.png").stat().st_size > 0
+    # A second run into the same folder is refused, not overwritten.
+    code, _, err = run(["simulate", str(plan_dir / "plan.json"), "--out", str(sim)], capsys)
+    assert code != 0 and "--force" in err

@@ -252,7 +252,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     m = result.metrics()
     print(f"simulated {m['n_robots']} robots: task time {m['task_time_s']:.1f} s, filling "
           f"coverage {m['filling_coverage']:.4f} (1 cm), tracking error p95 "
-          f"{1000 * m['tracking_error_p95_m']:.1f} mm, failed solves {m['failed_solves']}")
+          f"{1000 * m['tracking_error_p95_m']:.2f} mm, failed solves {m['failed_solves']}")
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
