@@ -70,6 +70,17 @@ def shortcut_is_valid(xy: np.ndarray, i: int, j: int, tol: float) -> bool:
 
 
 @numba.njit(cache=True, inline="always")
+def _heading(xy: np.ndarray, a: int, b: int, ref: float, have_ref: bool
+             ) -> tuple[float, float, float]:  # pragma: no cover
+    """Distance, heading and heading relative to ``ref`` of ``xy[b]`` seen from ``xy[a]``."""
+    dx = xy[b, 0] - xy[a, 0]
+    dy = xy[b, 1] - xy[a, 1]
+    theta = math.atan2(dy, dx)
+    rel = (theta - ref + math.pi) % (2.0 * math.pi) - math.pi if have_ref else 0.0
+    return math.hypot(dx, dy), theta, rel
+
+
+@numba.njit(cache=True, inline="always")
 def _narrow(theta: float, rel: float, d: float, tol: float, ref: float, have_ref: bool,
             lo: float, hi: float) -> tuple[float, bool, float, float]:  # pragma: no cover
     """Intersect the running heading arc with the arc of a vertex at distance ``d > tol``.
@@ -108,13 +119,7 @@ def _forward_rows(xy: np.ndarray, tol: float, cand: np.ndarray
         ref = 0.0
         have_ref = False
         for j in range(i + 1, k_total):
-            dx = xy[j, 0] - xy[i, 0]
-            dy = xy[j, 1] - xy[i, 1]
-            d = math.hypot(dx, dy)
-            theta = math.atan2(dy, dx)
-            rel = 0.0
-            if have_ref:
-                rel = (theta - ref + math.pi) % (2.0 * math.pi) - math.pi
+            d, theta, rel = _heading(xy, i, j, ref, have_ref)
             ok = (not have_ref) or (d > 0.0 and lo <= rel <= hi)
             if ok and cand[j]:
                 if n == cap:
@@ -156,13 +161,7 @@ def _fewest_hops(xy: np.ndarray, tol: float, indptr: np.ndarray, cols: np.ndarra
         best = big
         best_i = -1
         for i in range(j - 1, -1, -1):
-            dx = xy[i, 0] - xy[j, 0]
-            dy = xy[i, 1] - xy[j, 1]
-            d = math.hypot(dx, dy)
-            theta = math.atan2(dy, dx)
-            rel = 0.0
-            if have_ref:
-                rel = (theta - ref + math.pi) % (2.0 * math.pi) - math.pi
+            d, theta, rel = _heading(xy, j, i, ref, have_ref)
             ok = (not have_ref) or (d > 0.0 and lo <= rel <= hi)
             if ok and cand[i] and hops[i] + 1 <= best:
                 a = indptr[i]
