@@ -131,6 +131,12 @@ class EdgeTable:
     kinds: tuple[str, ...]
     pos: dict[int, np.ndarray]
     index: dict[Triple, int]
+    #: Memo of :func:`_nodes_of`: CMS asks for the same merged sets over and over.
+    node_memo: dict[int, frozenset[int]] = field(default_factory=dict, compare=False,
+                                                 repr=False)
+    #: Memo of :func:`merge_is_valid` by (cycle, merged set).
+    merge_memo: dict[tuple[int, int], bool] = field(default_factory=dict, compare=False,
+                                                    repr=False)
 
     @classmethod
     def of(cls, sim: nx.MultiGraph) -> EdgeTable:
@@ -165,11 +171,17 @@ def _bits(mask: int) -> list[int]:
     return out
 
 
-def _nodes_of(table: EdgeTable, mask: int) -> set[int]:
+def _nodes_of(table: EdgeTable, mask: int) -> frozenset[int]:
+    """Vertices of an edge set (memoised per table)."""
+    hit = table.node_memo.get(mask)
+    if hit is not None:
+        return hit
     out: set[int] = set()
     for i in _bits(mask):
         out.update(table.ends(i))
-    return out
+    frozen = frozenset(out)
+    table.node_memo[mask] = frozen
+    return frozen
 
 
 # ---------------------------------------------------------------------------
@@ -714,14 +726,19 @@ def merge_is_valid(table: EdgeTable, cycle_mask: int, merged: int) -> bool:
     >>> merge_is_valid(t, 0b11010, 0b00111)  # share edge (1, 2)
     True
     """
+    key = (cycle_mask, merged)
+    hit = table.merge_memo.get(key)
+    if hit is not None:
+        return hit
     shared_e = cycle_mask & merged
-    cyc_nodes = _nodes_of(table, cycle_mask)
-    m_nodes = _nodes_of(table, merged)
-    shared_v = cyc_nodes & m_nodes
+    shared_v = _nodes_of(table, cycle_mask) & _nodes_of(table, merged)
     if not shared_e:
-        return len(shared_v) == 1
-    ok, path_nodes = _is_simple_path(table, shared_e)
-    return ok and shared_v == path_nodes
+        valid = len(shared_v) == 1
+    else:
+        ok, path_nodes = _is_simple_path(table, shared_e)
+        valid = ok and shared_v == path_nodes
+    table.merge_memo[key] = valid
+    return valid
 
 
 def _cell_nodes(table: EdgeTable, mask: int) -> set[int]:
@@ -781,7 +798,7 @@ def cyclic_merging_search(table: EdgeTable, component: Component, *,
         if not touch:
             return False
         if s.kind == "cycle":
-            m_nodes = _nodes_of(table, merged) if merged else set()
+            m_nodes = _nodes_of(table, merged) if merged else frozenset()
             if s.nodes & m_nodes:
                 return merge_is_valid(table, s.mask, merged)
             # Entered from bridges only: at a vertex carrying one of its cells (Thm 1 (iii)).
