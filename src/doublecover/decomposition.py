@@ -397,7 +397,10 @@ def decompose(
     # become a critical point.
     # The second call drops the grid from the geometry's precision model, or
     # every later buffer / overlay on A_w or its cells would snap to it.
-    free = _polygonal(shapely.set_precision(shapely.set_precision(raw_free, GRID), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # GEOS's snapping reports harmless divisions (grid size 0 drops the
+        # precision model again) through numpy's floating-point flags.
+        free = _polygonal(shapely.set_precision(shapely.set_precision(raw_free, GRID), 0.0))
     empty = Decomposition(sensed, free, (), np.zeros((0, 2)), float(r))
     if free.is_empty:
         return empty
