@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import enum
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -249,7 +249,3 @@ class Plan:
             raise InvalidScenarioError(f"{p} is not a doublecover plan")
         return cls.from_dict(data)
 
-
-def join_segments(segments: Sequence[Segment]) -> list[Segment]:
-    """Drop zero-length segments; consecutive segments are assumed joined."""
-    return [s for s in segments if s.length > 0.0]
