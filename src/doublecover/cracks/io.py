@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -323,12 +323,7 @@ def _contract_junction_clusters(paths: list[list[int]], pix: np.ndarray,
         for end in (p[0], p[-1]):
             deg[end] = deg.get(end, 0) + 1
     parent: dict[int, int] = {}
-
-    def find(x: int) -> int:
-        while parent.setdefault(x, x) != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
+    find = _finder(parent)
 
     short = [deg[p[0]] >= 3 and deg[p[-1]] >= 3 and _path_length(pix, p) <= max_px
              for p in paths]
@@ -459,15 +454,22 @@ def _merge_chains(paths: list[list[int]]) -> list[list[int]]:
     return out
 
 
-def _drop_short_components(paths: list[list[int]], pix: np.ndarray,
-                           min_len_px: float) -> Iterator[list[int]]:
-    parent: dict[int, int] = {}
+def _finder(parent: dict[int, int]) -> Callable[[int], int]:
+    """Union-find root lookup with path halving over ``parent`` (union: ``parent[a] = b``)."""
 
     def find(x: int) -> int:
         while parent.setdefault(x, x) != x:
             parent[x] = parent[parent[x]]
             x = parent[x]
         return x
+
+    return find
+
+
+def _drop_short_components(paths: list[list[int]], pix: np.ndarray,
+                           min_len_px: float) -> Iterator[list[int]]:
+    parent: dict[int, int] = {}
+    find = _finder(parent)
 
     for p in paths:
         ra, rb = find(p[0]), find(p[-1])
