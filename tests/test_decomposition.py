@@ -296,8 +296,9 @@ def test_decompose_does_not_mutate_inputs() -> None:
     np.testing.assert_array_equal(line, before)
 
 
-def test_lane_spacing_and_count() -> None:
-    d = decompose(box(0, 0, 4.0, 1.0), [], r=0.25)
+@pytest.mark.parametrize("layout", ["site", "cell"])
+def test_lane_spacing_and_count(layout: str) -> None:
+    d = decompose(box(0, 0, 4.0, 1.0), [], r=0.25, layout=layout)
     (cell,) = d.cells
     n = int(np.ceil(4.0 / (2 * 0.95 * 0.25)))
     assert len(cell.lanes) == n
@@ -306,12 +307,45 @@ def test_lane_spacing_and_count() -> None:
     assert np.all(np.diff(xs) <= 2 * 0.25)
 
 
+def test_site_lanes_line_up_across_cells() -> None:
+    """Every lane of the site layout lies on one family of lines (or is a repair lane)."""
+    d = decompose(RECT, synthetic_map(1), r=R)
+    check_invariants(d, RECT, R)
+    s = d.lane_spacing
+    assert 0 < s <= 2 * 0.95 * R + 1e-12
+    xs = np.array([ln[0, 0] for c in d.cells for ln in c.lanes])
+    length = np.array([ln[1, 1] - ln[0, 1] for c in d.cells for ln in c.lanes])
+    _, family = np.unique(np.round(np.mod(xs, s) / 1e-7).astype(int), return_inverse=True)
+    # Short repairs next to steep walls are the exception; the family is the rule.
+    assert np.bincount(family, weights=length).max() >= 0.7 * length.sum()
+
+
+def test_site_layout_is_no_longer_than_per_cell() -> None:
+    for seed in range(3):
+        site = decompose(RECT, synthetic_map(seed), r=R)
+        cell = decompose(RECT, synthetic_map(seed), r=R, layout="cell")
+        total = sum(sweep_length(c) for c in site.cells)
+        assert total <= sum(sweep_length(c) for c in cell.cells)
+
+
 def test_sweep_variants() -> None:
     d = decompose(RECT, [np.array([[2.0, 2.0], [2.6, 2.4]])], r=R)
     for cell in d.cells:
         lanes = cell.lanes
         lane_len = sum(float(lane[1, 1] - lane[0, 1]) for lane in lanes)
         cover = cell.polygon.buffer(1e-7)
+        for sw in dec.sweeps(cell):
+            # Every lane once, in x order or reversed, each driven whole.
+            xs = [float(ln[0, 0]) for ln in sw.lanes]
+            assert xs in (sorted(xs), sorted(xs, reverse=True))
+            assert sorted(map(tuple, (np.sort(ln, axis=0).ravel() for ln in sw.lanes))) == \
+                sorted(map(tuple, (ln.ravel() for ln in lanes)))
+            for hop, a, b in zip(sw.hops, sw.lanes[:-1], sw.lanes[1:], strict=True):
+                np.testing.assert_array_equal(hop[0], a[-1])
+                np.testing.assert_array_equal(hop[-1], b[0])
+                assert cover.covers(LineString(hop))
+        best = dec.best_sweep(cell)
+        assert best is not None
         for reverse, start_top in itertools.product([False, True], repeat=2):
             path = cell_sweep(cell, reverse=reverse, start_top=start_top)
             assert path.ndim == 2 and path.shape[1] == 2
@@ -320,6 +354,7 @@ def test_sweep_variants() -> None:
             np.testing.assert_allclose(path[0], first[1] if start_top else first[0])
             length = sweep_length(cell, reverse=reverse, start_top=start_top)
             assert length >= lane_len - 1e-9
+            assert length >= sweep_length(cell) - 1e-9
             assert length == pytest.approx(
                 float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
             )
@@ -336,9 +371,13 @@ def test_sweep_hops_stay_inside_a_nonconvex_cell() -> None:
             assert cell.polygon.buffer(1e-7).covers(LineString(path))
 
 
-def test_module_doctests() -> None:
-    result = doctest.testmod(dec, optionflags=doctest.NORMALIZE_WHITESPACE)
-    assert result.failed == 0 and result.attempted > 0
+@pytest.mark.parametrize("module", ["", ".regions", ".cells", ".lanes", ".sweeps", ".types"])
+def test_module_doctests(module: str) -> None:
+    import importlib
+
+    mod = importlib.import_module("doublecover.decomposition" + module)
+    result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0
 
 
 # ---------------------------------------------------------------------------
@@ -430,7 +469,7 @@ def test_per_cell_lanes_cover_each_cell_on_their_own() -> None:
     lines = [np.cumsum(rng.normal(0, 0.15, (8, 2)), axis=0) + rng.uniform(0.8, 3.8, 2)
              for _ in range(6)]
     lines = [np.clip(ln, 0.05, 4.45) for ln in lines]
-    d = decompose(RECT, lines, r=R, share_lanes=False)
+    d = decompose(RECT, lines, r=R, layout="cell", share_lanes=False)
     for c in d.cells:
         assert c.lanes
         reach = shapely.union_all([(LineString(ln) if ln[1, 1] > ln[0, 1] else Point(ln[0]))
@@ -443,8 +482,8 @@ def test_sharing_never_adds_lanes() -> None:
     lines = [np.cumsum(rng.normal(0, 0.2, (10, 2)), axis=0) + rng.uniform(0.8, 3.8, 2)
              for _ in range(8)]
     lines = [np.clip(ln, 0.05, 4.45) for ln in lines]
-    shared = decompose(RECT, lines, r=R)
-    own = decompose(RECT, lines, r=R, share_lanes=False)
+    shared = decompose(RECT, lines, r=R, layout="cell")
+    own = decompose(RECT, lines, r=R, layout="cell", share_lanes=False)
     n_shared = sum(len(c.lanes) for c in shared.cells)
     n_own = sum(len(c.lanes) for c in own.cells)
     assert n_shared <= n_own

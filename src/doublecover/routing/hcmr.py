@@ -1074,7 +1074,7 @@ class TourCoster:
         sim = problem.graphs.sim
         self.table = EdgeTable.of(sim)
         t = self.table
-        nv = 4
+        nv = 8  # at most eight sweeps per cell (decomposition.sweeps)
         n_e = len(t)
         self.is_item = np.array([has_work(sim[u][v][k], problem.decomposition)
                                  for u, v, k in t.triples])
@@ -1105,10 +1105,10 @@ class TourCoster:
         self.hop_sum = hop_sum
         self.hop_max = hop_max
         d = np.linalg.norm(ends[:, None, :, None, :] - starts[None, :, None, :, :], axis=-1)
-        self.dist = np.where(np.isnan(d), np.inf, d)  # (E, E, 4, 4): end of a -> start of b
+        self.dist = np.where(np.isnan(d), np.inf, d)  # (E, E, V, V): end of a -> start of b
         # What the realiser's Viterbi minimises: joints plus the entered item's inner hops.
         self.step = self.dist + hop_sum[None, :, None, :]
-        self.n_var = 4
+        self.n_var = nv
 
     def items(self, tours: Sequence[Sequence[Triple]]) -> tuple[np.ndarray, np.ndarray]:
         """Item edge indices (T, m) and transit-after flags (T, m) of tours."""

@@ -21,10 +21,19 @@ from typing import Any
 
 import networkx as nx
 import numpy as np
+from shapely import STRtree, union_all
 from shapely.geometry import Polygon
 
 from doublecover.cracks.graph import CrackGraph
-from doublecover.decomposition import Cell, Decomposition, cell_hop
+from doublecover.decomposition import (
+    SITE,
+    Cell,
+    Decomposition,
+    cell_lanes,
+    clip_lanes,
+    footprint,
+    sweeps,
+)
 from doublecover.graphs import CELL, CRACK, TRANSIT, free_path
 from doublecover.scenario import RobotParams
 from doublecover.trajectory import Mode, Segment
@@ -89,18 +98,12 @@ class _Variant:
 
 
 def _cell_variants(cell: Cell, edge_id: int) -> list[_Variant]:
-    """The four boustrophedon sweeps of a cell: direction x start corner."""
+    """The sweeps of a cell (direction x first and last lane's orientation)."""
     out = []
-    for reverse in (False, True):
-        lanes = list(cell.lanes[::-1] if reverse else cell.lanes)
-        for start_top in (False, True):
-            works = []
-            for i, lane in enumerate(lanes):
-                down = (i % 2 == 0) == start_top
-                works.append(Segment(Mode.EXPLORE, lane[::-1] if down else lane, edge=edge_id))
-            hops = tuple(Segment(Mode.EXPLORE, cell_hop(cell, a.xy[-1], b.xy[0]), edge=edge_id)
-                         for a, b in zip(works[:-1], works[1:], strict=True))
-            out.append(_Variant(works[0].xy[0], works[-1].xy[-1], tuple(works), hops))
+    for sw in sweeps(cell):
+        works = tuple(Segment(Mode.EXPLORE, lane, edge=edge_id) for lane in sw.lanes)
+        hops = tuple(Segment(Mode.EXPLORE, h, edge=edge_id) for h in sw.hops)
+        out.append(_Variant(sw.start, sw.end, works, hops))
     return out
 
 
@@ -263,16 +266,12 @@ def _cell_runs(entries: list[tuple[int, tuple[int, int], dict]], decomposition: 
 def _other_footprints(decomposition: Decomposition, exclude: set[int], near: Any,
                       cache: dict | None) -> Any:
     """Union of the r-footprints of the lanes of cells not in ``exclude`` that meet ``near``."""
-    from shapely import STRtree, union_all
-
-    from doublecover.decomposition import _lane_geometry
-
     key = ("footprints",)
     if cache is not None and key in cache:
         geoms, owner, tree = cache[key]
     else:
         r = float(decomposition.r)
-        pairs = [(c.id, _lane_geometry(ln).buffer(r, quad_segs=16))
+        pairs = [(c.id, footprint(ln, r))
                  for c in decomposition.cells for ln in c.lanes]
         owner = [p[0] for p in pairs]
         geoms = [p[1] for p in pairs]
@@ -295,21 +294,25 @@ def _run_variants(datas: list[dict], decomposition: Decomposition, workspace: Po
     key = ("run", ids)
     if cache is not None and key in cache:
         return cache[key]
-    from shapely import union_all
-
-    from doublecover.decomposition import _inside, _lane_geometry, cell_lanes
-
     cells = [decomposition.cells[i] for i in ids]
     merged = union_all([c.polygon for c in cells])
     out: list[_Variant] | None = None
-    if merged.geom_type == "Polygon":
+    if decomposition.layout == SITE:
+        # The cells' lanes already belong to one family: the run sweeps them
+        # in x order, joined by hops inside the union instead of connections.
+        if merged.geom_type == "Polygon" and any(c.lanes for c in cells):
+            lanes = tuple(sorted((ln for c in cells for ln in c.lanes),
+                                 key=lambda ln: float(ln[0, 0])))
+            pseudo = Cell(id=cells[0].id, polygon=merged, left=cells[0].left,
+                          right=cells[-1].right, lanes=lanes)
+            out = _cell_variants(pseudo, datas[0]["id"])
+    elif merged.geom_type == "Polygon":
         r = float(decomposition.r)
         lanes = cell_lanes(merged, r=r)
         if workspace is not None:
-            lanes = _inside(workspace, lanes)
-        old = union_all([_lane_geometry(ln).buffer(r, quad_segs=16)
-                         for c in cells for ln in c.lanes])
-        new = union_all([_lane_geometry(ln).buffer(r, quad_segs=16) for ln in lanes])
+            lanes = clip_lanes(workspace, lanes)
+        old = union_all([footprint(ln, r) for c in cells for ln in c.lanes])
+        new = union_all([footprint(ln, r) for ln in lanes])
         # What only these cells' lanes covered (neighbours may lean on them).
         others = _other_footprints(decomposition, set(ids), old, cache)
         lost = old.intersection(decomposition.free).difference(others).difference(new).area

@@ -1,0 +1,24 @@
+"""Small geometric facts shared by the stages: buffer resolution, polyline length."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Segments per quarter circle of every buffer the planner builds (footprints,
+#: A_c, coverage checks): polygonal circles lose at most r (1 - cos(pi/64))
+#: ~ 1.2e-3 r, which the lanes' margin absorbs.
+QUAD_SEGS = 16
+
+
+def polyline_length(xy: np.ndarray) -> float:
+    """Length of a (K, 2) polyline [m] (0 for K < 2).
+
+    Examples
+    --------
+    >>> polyline_length(np.array([[0.0, 0.0], [3.0, 4.0], [3.0, 5.0]]))
+    6.0
+    """
+    a = np.asarray(xy, dtype=float)
+    if len(a) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(a, axis=0), axis=1).sum())
