@@ -8,6 +8,7 @@ the trajectories back at the end.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Mapping
@@ -20,7 +21,7 @@ from doublecover.cracks.graph import build_crack_graph
 from doublecover.decomposition import decompose
 from doublecover.graphs import build_global_graphs
 from doublecover.metrics import evaluate
-from doublecover.routing import PlanningProblem, get_planner
+from doublecover.routing import Conditions, PlanningProblem, get_planner
 from doublecover.scenario import Scenario
 from doublecover.trajectory import Plan, RobotPath, Segment
 
@@ -64,21 +65,111 @@ class Prepared:
     timings: dict[str, float]
 
 
-def prepare(scenario: Scenario) -> Prepared:
-    """Stages 2-6: G_c, decomposition, G_aug and G_sim, in the planning frame."""
+#: The lane half-spacing of the SCC reference code, as a fraction of r: lanes
+#: r sqrt(2) apart (the paper's published setting).
+PAPER_H_FRACTION = 0.5 * math.sqrt(2.0)
+
+
+def prepare(scenario: Scenario, *, paper_conditions: bool = False) -> Prepared:
+    """Stages 2-6: G_c, decomposition, G_aug and G_sim, in the planning frame.
+
+    ``paper_conditions``: the paper's published setting: lanes per cell,
+    r sqrt(2) apart, and the baselines' tours realised as traversed
+    (:class:`doublecover.routing.Conditions`).
+    """
     frame = to_planning_frame(scenario)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     crack_graph = build_crack_graph(frame.cracks, a=frame.robot.a, kappa_max=frame.robot.kappa_max)
     t1 = time.perf_counter()
     service_lines = [crack_graph.nodes[[e.u, e.v]] for e in crack_graph.edges]
-    decomposition = decompose(frame.workspace, service_lines, r=frame.robot.r)
+    if paper_conditions:
+        decomposition = decompose(frame.workspace, service_lines, r=frame.robot.r,
+                                  h_max=PAPER_H_FRACTION * frame.robot.r, layout="cell")
+    else:
+        decomposition = decompose(frame.workspace, service_lines, r=frame.robot.r)
     t2 = time.perf_counter()
     graphs = build_global_graphs(decomposition, crack_graph, workspace=frame.workspace,
                                  r=frame.robot.r)
     t3 = time.perf_counter()
     timings.update(crack_graph=t1 - t0, decomposition=t2 - t1, graphs=t3 - t2)
-    return Prepared(PlanningProblem(frame, crack_graph, decomposition, graphs), timings)
+    problem = PlanningProblem(frame, crack_graph, decomposition, graphs,
+                              conditions=Conditions(paper=paper_conditions))
+    return Prepared(problem, timings)
+
+
+def candidate_sweep_angles(scenario: Scenario) -> list[float]:
+    """Sweep angles worth trying [rad], in [0, pi): 0, pi/2, and the principal
+    directions of the site (its minimum rotated rectangle's long side) and of
+    the cracks (length-weighted mean of the doubled segment angles), each
+    also turned by pi/2; duplicates within one degree dropped.
+
+    Examples
+    --------
+    >>> from doublecover.scenario import CrackNetwork
+    >>> cracks = CrackNetwork.from_lists([[(1, 1), (3, 1)], [(1, 0.5), (2, 1.5)]])
+    >>> sc = Scenario(workspace=Scenario.rectangle(4.0, 2.0), cracks=cracks)
+    >>> [round(math.degrees(a)) for a in candidate_sweep_angles(sc)]
+    [0, 90, 18, 108]
+    """
+    angles = [0.0, 0.5 * math.pi]
+    rect = np.asarray(scenario.workspace.minimum_rotated_rectangle.exterior.coords)
+    if len(rect) >= 3:
+        sides = np.diff(rect[:3], axis=0)
+        long_side = sides[int(np.argmax(np.linalg.norm(sides, axis=1)))]
+        angles.append(math.atan2(long_side[1], long_side[0]))
+    segs = [np.diff(p, axis=0) for p in scenario.cracks.polylines if len(p) > 1]
+    if segs:
+        d = np.vstack(segs)
+        w = np.linalg.norm(d, axis=1)
+        th = np.arctan2(d[:, 1], d[:, 0])
+        z = np.sum(w * np.exp(2j * th))
+        if abs(z) > 1e-9 * w.sum():
+            angles.append(0.5 * float(np.angle(z)))
+    out: list[float] = []
+    for a in angles:
+        for b in (a, a + 0.5 * math.pi):
+            b = b % math.pi
+            if all(min(abs(b - c), math.pi - abs(b - c)) > math.radians(1.0) for c in out):
+                out.append(b)
+    return out
+
+
+def plan_auto_angle(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
+                    extra_timings: Mapping[str, float] | None = None,
+                    rank_with: str | None = "g-mscc") -> Plan:
+    """:func:`plan` at the best of :func:`candidate_sweep_angles`.
+
+    Each candidate angle is prepared and planned with ``rank_with`` (a fast
+    planner; None: ``planner`` itself); the requested planner then runs at the
+    angle whose plan had the least ``sum L + alpha max t_f``.  The plan's
+    ``info`` lists the objective of every angle tried; the preparation of the
+    other angles counts in ``planning_time_by_stage["sweep_angle"]``.
+    """
+    t0 = time.perf_counter()
+    ranker = planner if rank_with is None else rank_with
+    if ranker == "scc" and scenario.team.n_robots > 1:
+        ranker = "g-mscc"
+    tried: dict[float, tuple[float, Prepared]] = {}
+    for angle in candidate_sweep_angles(scenario):
+        sc = scenario.replace(sweep_angle=angle)
+        prep = prepare(sc)
+        trial = plan(sc, planner=ranker, seed=seed, prepared=prep)
+        tried[angle] = (_objective(trial), prep)
+    best = min(tried, key=lambda a: (tried[a][0], a))
+    search = time.perf_counter() - t0
+    out = plan(scenario.replace(sweep_angle=best), planner=planner, seed=seed,
+               extra_timings={**dict(extra_timings or {}), "sweep_angle": search},
+               prepared=tried[best][1])
+    info = {**out.info, "sweep_angle_deg": math.degrees(best),
+            "sweep_angle_objectives_m": {f"{math.degrees(a):.1f}": round(v, 3)
+                                         for a, (v, _) in tried.items()}}
+    return dataclasses.replace(out, info=info)
+
+
+def _objective(p: Plan) -> float:
+    m = p.metrics
+    return float(m["total_path_length_m"]) + p.scenario.team.alpha * float(m["task_time_s"])
 
 
 def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,

@@ -48,6 +48,7 @@ MAX_BISECT = 24
 N_OFFSETS = 4
 #: Rounds of local repair before a still unsensed cell falls back to its own lanes.
 REPAIR_ROUNDS = 3
+#: Trim lane ends to what only they sense (False: only drop whole lanes).
 TRIM = True
 
 Lanes = tuple[np.ndarray, ...]
@@ -216,11 +217,12 @@ def cell_lanes(polygon: Polygon, *, r: float, h_max: float | None = None) -> Lan
 
 def prune_shared(lane_sets: Sequence[Lanes], free: shapely.Geometry, *, r: float,
                  trim: bool = False, longest_first: bool = True) -> list[Lanes]:
-    """Greedy set cover of A_w by the lanes: drop (longest first) what others already sense.
+    """Greedy set cover of A_w by the lanes: drop what others already sense.
 
-    Each lane in turn (longest first, or shortest first) keeps only what it alone senses of A_w given every lane
-    still kept: it is dropped when that is nothing, and with ``trim`` it is
-    shortened to the shortest piece that still senses all of it.  Coverage
+    Each lane in turn (longest first, or shortest first) keeps only what it
+    alone senses of A_w given every lane still kept: it is dropped when that
+    is nothing, and with ``trim`` it is shortened to the shortest piece that
+    still senses all of it.  Coverage
     of A_w is an invariant of every step.  The footprints use ``r_eff`` like
     the lanes' own construction, so a removal never opens a gap that a
     polygonal r-buffer check would see.

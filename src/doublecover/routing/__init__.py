@@ -26,6 +26,25 @@ from doublecover.trajectory import RobotPath
 
 
 @dataclass(frozen=True)
+class Conditions:
+    """How the shared back end realises tours.
+
+    Attributes
+    ----------
+    paper : bool
+        The paper's published setting (``bench table1 --paper-conditions``):
+        unregulated tours (every planner but HCMR) are realised as traversed,
+        with fixed sweep corners (:func:`realise_tour`'s ``as_traversed``),
+        and no run of cells is swept as one.  HCMR's regulated tours keep the
+        optimal realisation, which is what Morse boundedness buys.  The lane
+        spacing and layout of the paper's setting belong to the decomposition
+        (:func:`doublecover.pipeline.prepare`).
+    """
+
+    paper: bool = False
+
+
+@dataclass(frozen=True)
 class PlanningProblem:
     """Everything a planner needs, in the planning frame (sweep along x).
 
@@ -36,6 +55,9 @@ class PlanningProblem:
     crack_graph : CrackGraph
     decomposition : Decomposition
     graphs : GlobalGraphs
+    conditions : Conditions
+        How tours are realised (this project's optimal realisation, or the
+        paper's published setting for the baselines).
     cache : dict
         Memo shared by the planners' realisations of this problem (edge
         variants); derived data only, never an input.
@@ -45,6 +67,7 @@ class PlanningProblem:
     crack_graph: CrackGraph
     decomposition: Decomposition
     graphs: GlobalGraphs
+    conditions: Conditions = field(default_factory=lambda: Conditions())
     cache: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -87,15 +110,20 @@ class Allocation:
     split: Split
 
 
-def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True) -> Allocation:
+def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
+             regulated: bool = False) -> Allocation:
     """Realise ``tour`` and split it among the team (the shared back end of planners).
 
-    ``merge_cells`` is passed to :func:`~doublecover.routing.realise.realise_tour`.
+    ``merge_cells`` is passed to :func:`~doublecover.routing.realise.realise_tour`;
+    under the paper's conditions (:class:`Conditions`) no cells are merged,
+    and a tour that is not ``regulated`` (HCMR's) is realised as traversed.
     """
     sc = problem.scenario
+    paper = problem.conditions.paper
     chain = realise_tour(tour, problem.graphs.sim, decomposition=problem.decomposition,
                          crack_graph=problem.crack_graph, workspace=sc.workspace,
-                         cache=problem.cache, merge_cells=merge_cells)
+                         cache=problem.cache, merge_cells=merge_cells and not paper,
+                         as_traversed=paper and not regulated)
     split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
                         start_positions=problem.start_positions(), workspace=sc.workspace)
     return Allocation(tuple(tour), chain, split)
@@ -118,5 +146,5 @@ def planner_names() -> list[str]:
     return sorted(PLANNERS)
 
 
-__all__ = ["Allocation", "Planner", "PlanningProblem", "RoutingResult", "allocate",
+__all__ = ["Allocation", "Conditions", "Planner", "PlanningProblem", "RoutingResult", "allocate",
            "get_planner", "planner_names"]

@@ -166,25 +166,34 @@ def clip_cracks(polylines: Sequence[np.ndarray], region: Polygon) -> list[np.nda
 
 
 def region_problem(polygon: Polygon, polylines: Sequence[np.ndarray], *,
-                   robot: RobotParams) -> Region:
-    """Stages 2-6 of :func:`doublecover.pipeline.prepare` on one region alone."""
+                   robot: RobotParams, paper_conditions: bool = False) -> Region:
+    """Stages 2-6 of :func:`doublecover.pipeline.prepare` on one region alone.
+
+    ``paper_conditions``: the paper's per-cell lanes, r sqrt(2) apart.
+    """
+    from doublecover.pipeline import PAPER_H_FRACTION
     from doublecover.scenario import CrackNetwork
 
     pieces = clip_cracks(polylines, polygon)
     cg = (build_crack_graph(CrackNetwork(tuple(pieces)), a=robot.a, kappa_max=robot.kappa_max)
           if pieces else _empty_crack_graph())
     lines = [cg.nodes[[e.u, e.v]] for e in cg.edges]
-    dec = decompose(polygon, lines, r=robot.r)
+    dec = (decompose(polygon, lines, r=robot.r, h_max=PAPER_H_FRACTION * robot.r, layout="cell")
+           if paper_conditions else decompose(polygon, lines, r=robot.r))
     graphs = build_global_graphs(dec, cg, workspace=polygon, r=robot.r)
     return Region(polygon, cg, dec, graphs)
 
 
-def _region_path(region: Region, *, robot: RobotParams, alpha: float
+def _region_path(region: Region, *, robot: RobotParams, alpha: float, paper: bool = False
                  ) -> tuple[list[Segment], float]:
-    """SCC in one region: the Hierholzer tour, realised, opened at its best joint."""
+    """SCC in one region: the Hierholzer tour, realised, opened at its best joint.
+
+    ``paper``: realised as traversed, no merged cells (the paper's setting).
+    """
     sim = region.graphs.sim
     chain = realise_tour(scc_tour(sim), sim, decomposition=region.decomposition,
-                         crack_graph=region.crack_graph, workspace=region.polygon)
+                         crack_graph=region.crack_graph, workspace=region.polygon,
+                         merge_cells=not paper, as_traversed=paper)
     split = split_chain(chain, n_robots=1, robot=robot, alpha=alpha, workspace=region.polygon)
     return list(split.robots[0].segments), split.connection_length
 
@@ -215,10 +224,12 @@ def plan_smscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingRes
         segs: list[Segment] = []
         parts = sorted(shapely.get_parts(strip), key=lambda p: p.bounds[0])
         for part in parts:
-            region = region_problem(part, sc.cracks.polylines, robot=sc.robot)
+            paper = problem.conditions.paper
+            region = region_problem(part, sc.cracks.polylines, robot=sc.robot,
+                                    paper_conditions=paper)
             if region.graphs.sim.number_of_edges() == 0:
                 continue
-            piece, c = _region_path(region, robot=sc.robot, alpha=sc.team.alpha)
+            piece, c = _region_path(region, robot=sc.robot, alpha=sc.team.alpha, paper=paper)
             conn += c
             if segs and piece:
                 # Pieces of one strip of a non-convex W: travel between them.

@@ -1346,7 +1346,7 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
     pool.sort(key=lambda i: (float(ev["single"][i]), i))
     best = None
     for i in pool[:max_allocations]:
-        alloc = allocate(problem, tours[i], merge_cells=merge_cells)
+        alloc = allocate(problem, tours[i], merge_cells=merge_cells, regulated=True)
         if best is None or alloc.split.objective < best[1].split.objective - 1e-12:
             best = (i, alloc)
     assert best is not None

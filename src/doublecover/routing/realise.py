@@ -140,7 +140,8 @@ def item_variants(data: dict, *, decomposition: Decomposition, crack_graph: Crac
 
 def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition,
                  crack_graph: CrackGraph, workspace: Polygon | None = None,
-                 cache: dict | None = None, merge_cells: bool = True) -> Chain:
+                 cache: dict | None = None, merge_cells: bool = True,
+                 as_traversed: bool = False) -> Chain:
     """Realise an Eulerian tour of G_sim as a closed :class:`Chain`.
 
     Parameters
@@ -194,8 +195,11 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
             position.append(group[-1][0])
             continue
         for e in group:
-            items.append(item_variants(e[2], decomposition=decomposition,
-                                       crack_graph=crack_graph, cache=cache))
+            cands = item_variants(e[2], decomposition=decomposition,
+                                  crack_graph=crack_graph, cache=cache)
+            if as_traversed:
+                cands = [_as_traversed(cands, e[1], e[2], decomposition, crack_graph, sim)]
+            items.append(cands)
             position.append(e[0])
     if not items:
         raise ValueError("the tour has no cell or crack edge")
@@ -224,6 +228,27 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
         joints.append(Segment(Mode.TRANSIT, path))
         kinds.append(kind)
     return Chain(tuple(works), tuple(joints), tuple(kinds))
+
+
+def _as_traversed(cands: list[_Variant], uv: tuple[int, int], data: dict,
+                  decomposition: Decomposition, crack_graph: CrackGraph, sim: nx.MultiGraph
+                  ) -> _Variant:
+    """The variant a tour yields unregulated: its traversal direction, fixed start corner."""
+    u, _ = uv
+    if data["kind"] == CELL:
+        cell = decomposition.cells[data["cell"]]
+        rightwards = u == cell.left
+        first = cell.lanes[0] if rightwards else cell.lanes[-1]
+        fitting = [c for c in cands if np.array_equal(c.start, first[0])
+                   and c.works[0].xy[0, 0] == first[0, 0]
+                   and (len(cell.lanes) == 1
+                        or (c.works[-1].xy[0, 0] > c.works[0].xy[0, 0]) == rightwards)]
+        return min(fitting or cands, key=lambda c: c.inner)
+    e = crack_graph.edges[data["crack"]]
+    pos_u = sim.nodes[u]["pos"]
+    forward = np.linalg.norm(crack_graph.nodes[e.u] - pos_u) <= np.linalg.norm(
+        crack_graph.nodes[e.v] - pos_u)
+    return cands[0] if forward else cands[1]
 
 
 def _adjacent(a: Cell, b: Cell, cache: dict | None) -> bool:
