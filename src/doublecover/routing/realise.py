@@ -164,9 +164,14 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
         shared critical slice, in one x-direction (a continuous attachment,
         paper III-B), as one region: the union of x-adjacent monotone cells
         is monotone, and one set of lanes over it saves the lane each cell
-        would add at the shared border.  A run is merged only when its lanes
-        cover everything the cells' own lanes covered.  False realises every
-        cell with its own lanes.
+        would add at the shared border (per-cell layout) or joins its lanes
+        by hops instead of connections (site layout).  A run is merged only
+        when its lanes cover everything the cells' own lanes covered, and the
+        merged realisation is kept only when its closed length is shorter.
+        False realises every cell on its own.  (Joining the lanes of cells
+        stacked in y across the crack dilation between them, as a lawnmower
+        would, was tried and never paid on the Table I maps: crossing the
+        dilation costs more than the hops it saves.)
 
     Returns
     -------
@@ -183,8 +188,24 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
             transit_at.append(t)
             continue
         entries.append((t, (u, v), data))
-    groups = (_cell_runs(entries, decomposition, cache) if merge_cells
-              else [[e] for e in entries])
+    singles = [[e] for e in entries]
+    plain = _realise_groups(singles, transit_at, sim, decomposition, crack_graph, workspace,
+                            cache, as_traversed)
+    if not merge_cells:
+        return plain
+    runs = _cell_runs(entries, decomposition, cache)
+    if len(runs) == len(singles):
+        return plain
+    merged = _realise_groups(runs, transit_at, sim, decomposition, crack_graph, workspace,
+                             cache, as_traversed)
+    # Merging constrains the variants of a run; keep it only where it pays.
+    return merged if merged.length < plain.length - 1e-9 else plain
+
+
+def _realise_groups(groups: list[list[tuple[int, tuple[int, int], dict]]], transit_at: list[int],
+                    sim: nx.MultiGraph, decomposition: Decomposition, crack_graph: CrackGraph,
+                    workspace: Polygon | None, cache: dict | None, as_traversed: bool) -> Chain:
+    """The chain of work items (a group of several cells: one merged sweep if it pays)."""
     items: list[list[_Variant]] = []
     position: list[int] = []  # tour index of the last edge of each work item
     for group in groups:
