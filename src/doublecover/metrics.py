@@ -126,6 +126,9 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
     total = float(sum(lengths))
     task = float(max(times)) if times else 0.0
     stage_times = {k: float(v) for k, v in (timings or {}).items()}
+    by_mode = [p.length_by_mode() for p in plan.robots]
+    explore = float(sum(m.get(Mode.EXPLORE.value, 0.0) for m in by_mode))
+    ideal = free_area / (2.0 * robot.r)
     return {
         "planner": plan.planner,
         "scenario": sc.name,
@@ -138,6 +141,10 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
         "conflicts": conflicts(plan.robots),
         "conflicts_exploration": conflicts(plan.robots, modes=(Mode.EXPLORE,)),
         "connection_length_m": float(plan.connection_length),
+        # Lanes and hops driven in exploration mode, against the ideal sweep
+        # of A_w, area / 2r (no overlap, no turns).
+        "exploration_length_m": explore,
+        "exploration_to_ideal": explore / ideal if ideal > 0 else math.inf,
         "lower_bound_path_m": lb_path,
         "lower_bound_time_s": lb_time,
         "path_to_lower_bound": total / lb_path if lb_path > 0 else math.inf,
@@ -149,7 +156,7 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
         "planning_time_by_stage": stage_times,
         "robots": [
             {"robot": i, "path_length_m": float(lengths[i]), "time_s": float(times[i]),
-             "length_by_mode_m": plan.robots[i].length_by_mode()}
+             "length_by_mode_m": by_mode[i]}
             for i in range(len(plan.robots))
         ],
     }
