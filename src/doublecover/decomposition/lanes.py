@@ -45,7 +45,7 @@ R_CHECK = 1.0 - 3e-3
 #: level halves the band, so thin needles of A_w down to width / 2**24 get a lane.
 MAX_BISECT = 24
 #: Offsets of the site lane family tried (evenly spaced over one spacing).
-N_OFFSETS = 4
+N_OFFSETS = 2
 #: Rounds of local repair before a still unsensed cell falls back to its own lanes.
 REPAIR_ROUNDS = 3
 #: Trim lane ends to what only they sense (False: only drop whole lanes).
@@ -240,12 +240,17 @@ def prune_shared(lane_sets: Sequence[Lanes], free: shapely.Geometry, *, r: float
     shapely.prepare(free)
     sign = -1.0 if longest_first else 1.0
     for i in sorted(range(len(flat)), key=lambda i: (sign * lane_length(lanes[i]), i)):
-        own = geoms[i].intersection(free)
+        # Clipping A_w to the footprint's box first keeps the overlay small.
+        own = geoms[i].intersection(shapely.clip_by_rect(free, *geoms[i].bounds))
         if own.area <= 0.0:
             alive[i] = False
             continue
-        others = [j for j in tree.query(geoms[i]) if j != i and alive[j]]
-        need = own.difference(shapely.union_all([geoms[j] for j in others])) if others else own
+        need = own
+        for j in tree.query(geoms[i]):
+            if j != i and alive[j]:
+                need = need.difference(geoms[j])
+                if need.area <= 1e-9 * own.area:
+                    break
         if need.area <= 1e-9 * own.area:
             alive[i] = False
         elif trim:
@@ -313,8 +318,11 @@ def _unsensed(cells: Sequence[Polygon], lane_sets: Sequence[Sequence[np.ndarray]
     tree = shapely.STRtree(geoms)
     out = []
     for poly in cells:
-        near = tree.query(poly)
-        rest = poly.difference(shapely.union_all([geoms[j] for j in near])) if len(near) else poly
+        rest = poly
+        for j in tree.query(poly):
+            rest = rest.difference(geoms[j])
+            if rest.area <= 1e-9 * poly.area:
+                break
         out.append(rest if rest.area > 1e-9 * poly.area else Polygon())
     return out
 
