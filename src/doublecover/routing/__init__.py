@@ -39,9 +39,13 @@ class Conditions:
         optimal realisation, which is what Morse boundedness buys.  The lane
         spacing and layout of the paper's setting belong to the decomposition
         (:func:`doublecover.pipeline.prepare`).
+    polish : bool
+        Reorder the realised items of a tour by or-opt moves where that
+        shortens the chain (off under the paper's conditions).
     """
 
     paper: bool = False
+    polish: bool = True
 
 
 @dataclass(frozen=True)
@@ -123,7 +127,8 @@ def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
     chain = realise_tour(tour, problem.graphs.sim, decomposition=problem.decomposition,
                          crack_graph=problem.crack_graph, workspace=sc.workspace,
                          cache=problem.cache, merge_cells=merge_cells and not paper,
-                         as_traversed=paper and not regulated)
+                         as_traversed=paper and not regulated,
+                         polish=problem.conditions.polish and not paper)
     split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
                         start_positions=problem.start_positions(), workspace=sc.workspace)
     return Allocation(tuple(tour), chain, split)
