@@ -13,7 +13,6 @@ from doublecover.routing import allocate
 from doublecover.routing.hcmr import (
     EdgeTable,
     TourCoster,
-    _rank,
     containment_hierarchy,
     cyclic_merging_search,
     disjoint_cycle_basis,
@@ -22,6 +21,7 @@ from doublecover.routing.hcmr import (
     merge_is_valid,
     plan_hcmr,
 )
+from doublecover.routing.hcmr.basis import _rank
 from doublecover.routing.tours import eulerian_circuits, random_tour
 from hcmr_instances import small_problem
 

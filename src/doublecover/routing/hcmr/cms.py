@@ -1,0 +1,333 @@
+"""HCMR stage 4: cyclic merging search (paper Algorithm 1).
+
+The search is a depth-first search over orders of a component's segments.
+It keeps an explicit stack (:class:`_Frame`), never Python recursion: a
+component of a dense map has thousands of segments and the DFS goes as deep
+as the component is large.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from doublecover.graphs import CELL
+from doublecover.routing.hcmr.basis import CmsSegment, Component, EdgeTable, _bits, _nodes_of
+
+__all__ = ["CmsResult", "MergeCache", "cyclic_merging_search", "merge_is_valid"]
+
+
+@dataclass(frozen=True)
+class CmsResult:
+    """Admissible segment sequences of one component.
+
+    Attributes
+    ----------
+    sequences : tuple of tuple of int
+        Orders of the component's segments (indices into its ``segments``).
+    expansions : int
+        DFS expansions spent.
+    relaxed : bool
+        True when no admissible sequence was found within the budget and a
+        greedy adjacency order (Theorem 1 (ii) not enforced) stands in.
+    """
+
+    sequences: tuple[tuple[int, ...], ...]
+    expansions: int
+    relaxed: bool
+
+
+class MergeCache:
+    """Memo of the merge tests of one search (owned by one :func:`cyclic_merging_search`).
+
+    CMS asks for the vertices of the same merged sets, and whether the same
+    cycle merges with them, over and over; the table itself stays immutable.
+    """
+
+    def __init__(self, table: EdgeTable) -> None:
+        self.table = table
+        self._nodes: dict[int, frozenset[int]] = {}
+        self._valid: dict[tuple[int, int], bool] = {}
+
+    def nodes(self, mask: int) -> frozenset[int]:
+        """Vertices of an edge set."""
+        hit = self._nodes.get(mask)
+        if hit is None:
+            hit = self._nodes[mask] = _nodes_of(self.table, mask)
+        return hit
+
+    def merge_is_valid(self, cycle_mask: int, merged: int) -> bool:
+        """:func:`merge_is_valid`, memoised."""
+        key = (cycle_mask, merged)
+        hit = self._valid.get(key)
+        if hit is None:
+            hit = self._valid[key] = _merge_test(self.table, cycle_mask, merged,
+                                                 self.nodes(cycle_mask), self.nodes(merged))
+        return hit
+
+
+def _is_simple_path(table: EdgeTable, mask: int) -> tuple[bool, set[int]]:
+    """Whether an edge set is one simple path; and its vertices."""
+    deg: dict[int, int] = {}
+    for i in _bits(mask):
+        u, v = table.ends(i)
+        if u == v:
+            return False, set()
+        deg[u] = deg.get(u, 0) + 1
+        deg[v] = deg.get(v, 0) + 1
+    nodes = set(deg)
+    if any(d > 2 for d in deg.values()) or len(nodes) != mask.bit_count() + 1:
+        return False, nodes
+    # len(V) = len(E) + 1 with max degree 2 and no cycle <=> one path; check connectivity.
+    ends = [n for n, d in deg.items() if d == 1]
+    return len(ends) == 2, nodes
+
+
+def _merge_test(table: EdgeTable, cycle_mask: int, merged: int, cycle_nodes: frozenset[int],
+                merged_nodes: frozenset[int]) -> bool:
+    shared_e = cycle_mask & merged
+    shared_v = cycle_nodes & merged_nodes
+    if not shared_e:
+        return len(shared_v) == 1
+    ok, path_nodes = _is_simple_path(table, shared_e)
+    return ok and shared_v == path_nodes
+
+
+def merge_is_valid(table: EdgeTable, cycle_mask: int, merged: int) -> bool:
+    """Theorem 1 (ii): a cycle merges with the merged cycle set iff they meet in a simple path.
+
+    ``merged`` is the xor of the visited cycles' edge sets.  A single common
+    vertex counts as a (trivial) simple path.
+
+    >>> import networkx as nx, numpy as np
+    >>> g = nx.MultiGraph()
+    >>> for n in range(4):
+    ...     g.add_node(n, pos=np.array([n, 0.0]))
+    >>> for i, (u, v) in enumerate([(0, 1), (1, 2), (2, 0), (1, 3), (3, 2)]):
+    ...     _ = g.add_edge(u, v, id=i, kind="cell")
+    >>> t = EdgeTable.of(g)
+    >>> merge_is_valid(t, 0b11010, 0b00111)  # share edge (1, 2)
+    True
+    """
+    return _merge_test(table, cycle_mask, merged, _nodes_of(table, cycle_mask),
+                       _nodes_of(table, merged))
+
+
+def _cell_nodes(table: EdgeTable, mask: int) -> frozenset[int]:
+    out: set[int] = set()
+    for i in _bits(mask):
+        if table.kinds[i] == CELL:
+            out.update(table.ends(i))
+    return frozenset(out)
+
+
+@dataclass(frozen=True)
+class _Node:
+    """What the DFS knows at one point of a partial sequence.
+
+    ``visited`` is a bit set of segment indices, ``merged`` the xor of the
+    visited cycles' edge sets; the vertex sets drive the admissibility rules.
+    """
+
+    visited: int
+    merged: int
+    vis_nodes: frozenset[int]
+    bridge_nodes: frozenset[int]
+    cyc_cells: frozenset[int]
+
+
+@dataclass
+class _Frame:
+    """One expanded DFS node: its candidates and how far they have been tried."""
+
+    node: _Node
+    cand: list[int]
+    pos: int = 0
+    any_ok: bool = False
+
+
+@dataclass
+class _Search:
+    """The state of the DFS over one component (shared by its restarts where noted).
+
+    Attributes
+    ----------
+    segs : sequence of CmsSegment
+    cells_at : list of frozenset
+        Vertices of each cycle's cell edges (empty for bridges).
+    cache : MergeCache
+    dead : set of int
+        Visited sets known not to complete (all runs: exact pruning).
+    budget : int
+        Expansions left in the current run.
+    want : int
+        Sequences the current run stops at.
+    found : list of tuple of int
+        Complete sequences of the current run.
+    """
+
+    segs: Sequence[CmsSegment]
+    cells_at: list[frozenset[int]]
+    cache: MergeCache
+    dead: set[int] = field(default_factory=set)
+    budget: int = 0
+    want: int = 1
+    found: list[tuple[int, ...]] = field(default_factory=list)
+
+    def admissible(self, k: int, node: _Node) -> bool:
+        """Theorem 1 (ii)-(iii): may segment k follow the visited segments?"""
+        s = self.segs[k]
+        touch = s.nodes & node.vis_nodes
+        if not touch:
+            return False
+        if s.kind == "cycle":
+            m_nodes = self.cache.nodes(node.merged) if node.merged else frozenset()
+            if s.nodes & m_nodes:
+                return self.cache.merge_is_valid(s.mask, node.merged)
+            # Entered from bridges only: at a vertex carrying one of its cells (Thm 1 (iii)).
+            return bool(touch & node.bridge_nodes & self.cells_at[k])
+        # A bridge attaches to the merged cycles only where a cell edge is (Thm 1 (iii)).
+        if touch & node.bridge_nodes:
+            return True
+        return bool(touch & node.cyc_cells)
+
+    def child(self, node: _Node, k: int) -> _Node:
+        s = self.segs[k]
+        if s.kind == "cycle":
+            return _Node(node.visited | (1 << k), node.merged ^ s.mask, node.vis_nodes | s.nodes,
+                         node.bridge_nodes, node.cyc_cells | self.cells_at[k])
+        return _Node(node.visited | (1 << k), node.merged, node.vis_nodes | s.nodes,
+                     node.bridge_nodes | s.nodes, node.cyc_cells)
+
+    def expand(self, node: _Node, seq: list[int], order_key: np.ndarray) -> bool | _Frame:
+        """Enter a DFS node: a finished answer (bool), or a frame to explore."""
+        n = len(self.segs)
+        if len(seq) == n:
+            self.found.append(tuple(seq))
+            return True
+        if node.visited in self.dead or self.budget <= 0 or len(self.found) >= self.want:
+            return False
+        self.budget -= 1
+        segs = self.segs
+        last = segs[seq[-1]]
+        cand = [k for k in range(n) if not node.visited >> k & 1]
+        # Segments touching the last one first (the tour walks on from it),
+        # then sweep order: ahead of the last segment first, nearest first.
+        cand.sort(key=lambda k: (not segs[k].nodes & last.nodes, order_key[k] < last.x,
+                                 abs(order_key[k] - last.x), abs(segs[k].y - last.y), k))
+        return _Frame(node, cand)
+
+    def run(self, first: int, order_key: np.ndarray) -> None:
+        """One DFS from segment ``first``, with an explicit stack."""
+        s0 = self.segs[first]
+        c0 = s0.kind == "cycle"
+        root = _Node(1 << first, s0.mask if c0 else 0, s0.nodes,
+                     frozenset() if c0 else s0.nodes, self.cells_at[first])
+        seq = [first]
+        top = self.expand(root, seq, order_key)
+        stack = [top] if isinstance(top, _Frame) else []
+        while stack:
+            frame = stack[-1]
+            pushed = False
+            while frame.pos < len(frame.cand):
+                if len(self.found) >= self.want:
+                    frame.any_ok = True  # enough found: unwind without marking dead
+                    frame.pos = len(frame.cand)
+                    break
+                k = frame.cand[frame.pos]
+                frame.pos += 1
+                if not self.admissible(k, frame.node):
+                    continue
+                seq.append(k)
+                sub = self.expand(self.child(frame.node, k), seq, order_key)
+                if isinstance(sub, _Frame):
+                    stack.append(sub)
+                    pushed = True
+                    break
+                frame.any_ok |= sub
+                seq.pop()
+            if pushed:
+                continue
+            stack.pop()
+            if not frame.any_ok and self.budget > 0:
+                self.dead.add(frame.node.visited)  # explored without completion: exact pruning
+            if stack:
+                stack[-1].any_ok |= frame.any_ok
+                seq.pop()
+
+
+def cyclic_merging_search(table: EdgeTable, component: Component, *,
+                          rng: np.random.Generator | None = None, n_restarts: int = 8,
+                          max_expansions: int = 4000, max_per_component: int = 24,
+                          jitter: float = 0.5) -> CmsResult:
+    """Algorithm 1: admissible sequences of a component's cycles and bridges.
+
+    Parameters
+    ----------
+    table : EdgeTable
+    component : Component
+    rng : numpy.random.Generator, optional
+        Perturbs the child order of the restarts after the first.
+    n_restarts : int
+        DFS runs.  The first, in sweep order, enumerates admissible
+        sequences until ``max_per_component`` are found (all of them on a
+        small component); each jittered restart keeps its first one.
+    max_per_component : int
+        Cap of the first run.
+    max_expansions : int
+        DFS expansions per run.
+    jitter : float
+        Child-order noise of the restarts, in units of the typical segment
+        spacing.
+
+    Returns
+    -------
+    CmsResult
+        Distinct sequences, the deterministic sweep-order one first.
+    """
+    rng = np.random.default_rng(rng)
+    segs = component.segments
+    n = len(segs)
+    if n == 0:
+        return CmsResult((), 0, False)
+    bridges = [k for k, s in enumerate(segs) if s.kind == "bridge"]
+    pool = bridges or list(range(n))
+    first = min(pool, key=lambda k: (min(float(table.pos[x][0]) for x in segs[k].nodes),
+                                     segs[k].y, k))
+    xs = np.array([s.x for s in segs])
+    scale = float(np.std(xs)) / max(1.0, np.sqrt(n)) if n > 1 else 1.0
+    cells_at = [_cell_nodes(table, s.mask) if s.kind == "cycle" else frozenset() for s in segs]
+    search = _Search(segs, cells_at, MergeCache(table))
+    found: list[tuple[int, ...]] = []
+    total = 0
+    for run in range(max(1, n_restarts)):
+        noise = np.zeros(n) if run == 0 else rng.normal(0.0, jitter * scale, n)
+        search.budget = max_expansions
+        # The sweep-order run enumerates up to max_per_component sequences;
+        # the jittered restarts keep their first one each.
+        search.want = max_per_component if run == 0 else 1
+        search.found = []
+        search.run(first, xs + noise)
+        total += max_expansions - search.budget
+        for r in search.found:
+            if r not in found:
+                found.append(r)
+    if found:
+        return CmsResult(tuple(found), total, False)
+    return CmsResult((_greedy_order(segs, first),), total, True)
+
+
+def _greedy_order(segs: Sequence[CmsSegment], first: int) -> tuple[int, ...]:
+    """Adjacency-only sweep order (the relaxed fallback)."""
+    seq = [first]
+    vis = set(segs[first].nodes)
+    left = set(range(len(segs))) - {first}
+    while left:
+        adj = [k for k in left if segs[k].nodes & vis] or list(left)
+        k = min(adj, key=lambda k: (segs[k].x, segs[k].y, k))
+        seq.append(k)
+        vis |= segs[k].nodes
+        left.discard(k)
+    return tuple(seq)
