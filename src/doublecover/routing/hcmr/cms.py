@@ -9,7 +9,7 @@ as the component is large.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -123,34 +123,27 @@ def _cell_nodes(table: EdgeTable, mask: int) -> frozenset[int]:
     return frozenset(out)
 
 
-@dataclass(frozen=True)
-class _Node:
-    """What the DFS knows at one point of a partial sequence.
+@dataclass
+class _Frame:
+    """One expanded DFS node: its partial sequence's state and candidates tried so far.
 
     ``visited`` is a bit set of segment indices, ``merged`` the xor of the
-    visited cycles' edge sets; the vertex sets drive the admissibility rules.
+    visited cycles' edge sets.
     """
 
     visited: int
     merged: int
-    vis_nodes: frozenset[int]
-    bridge_nodes: frozenset[int]
-    cyc_cells: frozenset[int]
-
-
-@dataclass
-class _Frame:
-    """One expanded DFS node: its candidates and how far they have been tried."""
-
-    node: _Node
     cand: list[int]
     pos: int = 0
     any_ok: bool = False
 
 
-@dataclass
 class _Search:
-    """The state of the DFS over one component (shared by its restarts where noted).
+    """The DFS over one component, on an explicit stack.
+
+    The vertex sets of the partial sequence are kept as counters, updated
+    when a segment is pushed and undone when it is popped, so memory stays
+    linear in the component however deep the search goes.
 
     Attributes
     ----------
@@ -159,7 +152,7 @@ class _Search:
         Vertices of each cycle's cell edges (empty for bridges).
     cache : MergeCache
     dead : set of int
-        Visited sets known not to complete (all runs: exact pruning).
+        Visited sets known not to complete (kept across restarts: exact pruning).
     budget : int
         Expansions left in the current run.
     want : int
@@ -168,66 +161,97 @@ class _Search:
         Complete sequences of the current run.
     """
 
-    segs: Sequence[CmsSegment]
-    cells_at: list[frozenset[int]]
-    cache: MergeCache
-    dead: set[int] = field(default_factory=set)
-    budget: int = 0
-    want: int = 1
-    found: list[tuple[int, ...]] = field(default_factory=list)
+    def __init__(self, table: EdgeTable, segs: Sequence[CmsSegment]) -> None:
+        self.segs = segs
+        self.cells_at = [_cell_nodes(table, s.mask) if s.kind == "cycle" else frozenset()
+                         for s in segs]
+        self.cache = MergeCache(table)
+        self.dead: set[int] = set()
+        self.budget = 0
+        self.want = 1
+        self.found: list[tuple[int, ...]] = []
+        self._segs_at: dict[int, list[int]] = {}
+        for k, sg in enumerate(segs):
+            for x in sg.nodes:
+                self._segs_at.setdefault(x, []).append(k)
+        self._touch = [0] * len(segs)  # incidences of each segment with visited vertices
+        self._frontier: set[int] = set()  # unvisited segments sharing a visited vertex
+        self._visited: set[int] = set()
+        self._bridge_nodes: dict[int, int] = {}  # vertex -> visited bridges at it
+        self._cell_nodes: dict[int, int] = {}  # vertex -> visited cycles' cells at it
 
-    def admissible(self, k: int, node: _Node) -> bool:
-        """Theorem 1 (ii)-(iii): may segment k follow the visited segments?"""
+    def _update(self, k: int, step: int) -> None:
         s = self.segs[k]
-        touch = s.nodes & node.vis_nodes
-        if not touch:
-            return False
+        if step > 0:
+            self._visited.add(k)
+            self._frontier.discard(k)
+        else:
+            self._visited.discard(k)
+        for x in s.nodes:
+            for j in self._segs_at[x]:
+                self._touch[j] += step
+                if j not in self._visited:
+                    if self._touch[j] > 0:
+                        self._frontier.add(j)
+                    else:
+                        self._frontier.discard(j)
+        counts = self._bridge_nodes if s.kind == "bridge" else self._cell_nodes
+        for x in (s.nodes if s.kind == "bridge" else self.cells_at[k]):
+            c = counts.get(x, 0) + step
+            if c:
+                counts[x] = c
+            else:
+                del counts[x]
+        if step < 0 and self._touch[k] > 0:
+            self._frontier.add(k)
+
+    def admissible(self, k: int, merged: int) -> bool:
+        """Theorem 1 (ii)-(iii): may segment k (in the frontier) follow the visited ones?"""
+        s = self.segs[k]
+        bridge_touch = any(x in self._bridge_nodes for x in s.nodes)
         if s.kind == "cycle":
-            m_nodes = self.cache.nodes(node.merged) if node.merged else frozenset()
+            m_nodes = self.cache.nodes(merged) if merged else frozenset()
             if s.nodes & m_nodes:
-                return self.cache.merge_is_valid(s.mask, node.merged)
+                return self.cache.merge_is_valid(s.mask, merged)
             # Entered from bridges only: at a vertex carrying one of its cells (Thm 1 (iii)).
-            return bool(touch & node.bridge_nodes & self.cells_at[k])
+            return any(x in self._bridge_nodes for x in self.cells_at[k])
         # A bridge attaches to the merged cycles only where a cell edge is (Thm 1 (iii)).
-        if touch & node.bridge_nodes:
-            return True
-        return bool(touch & node.cyc_cells)
+        return bridge_touch or any(x in self._cell_nodes for x in s.nodes)
 
-    def child(self, node: _Node, k: int) -> _Node:
-        s = self.segs[k]
-        if s.kind == "cycle":
-            return _Node(node.visited | (1 << k), node.merged ^ s.mask, node.vis_nodes | s.nodes,
-                         node.bridge_nodes, node.cyc_cells | self.cells_at[k])
-        return _Node(node.visited | (1 << k), node.merged, node.vis_nodes | s.nodes,
-                     node.bridge_nodes | s.nodes, node.cyc_cells)
-
-    def expand(self, node: _Node, seq: list[int], order_key: np.ndarray) -> bool | _Frame:
+    def expand(self, visited: int, merged: int, seq: list[int],
+               order_key: np.ndarray) -> bool | _Frame:
         """Enter a DFS node: a finished answer (bool), or a frame to explore."""
-        n = len(self.segs)
-        if len(seq) == n:
+        segs = self.segs
+        if len(seq) == len(segs):
             self.found.append(tuple(seq))
             return True
-        if node.visited in self.dead or self.budget <= 0 or len(self.found) >= self.want:
+        if visited in self.dead or self.budget <= 0 or len(self.found) >= self.want:
             return False
         self.budget -= 1
-        segs = self.segs
         last = segs[seq[-1]]
-        cand = [k for k in range(n) if not node.visited >> k & 1]
-        # Segments touching the last one first (the tour walks on from it),
-        # then sweep order: ahead of the last segment first, nearest first.
-        cand.sort(key=lambda k: (not segs[k].nodes & last.nodes, order_key[k] < last.x,
-                                 abs(order_key[k] - last.x), abs(segs[k].y - last.y), k))
-        return _Frame(node, cand)
+        # Only segments touching the visited ones can be admissible.  Those
+        # touching the last one first (the tour walks on from it), then sweep
+        # order: ahead of the last segment first, nearest first.
+        cand = sorted(self._frontier, key=lambda k: (
+            not segs[k].nodes & last.nodes, order_key[k] < last.x,
+            abs(order_key[k] - last.x), abs(segs[k].y - last.y), k))
+        return _Frame(visited, merged, cand)
+
+    def _push(self, k: int, seq: list[int]) -> None:
+        seq.append(k)
+        self._update(k, +1)
+
+    def _pop(self, seq: list[int]) -> None:
+        self._update(seq.pop(), -1)
 
     def run(self, first: int, order_key: np.ndarray) -> None:
-        """One DFS from segment ``first``, with an explicit stack."""
+        """One DFS from segment ``first``."""
+        seq: list[int] = []
+        self._push(first, seq)
         s0 = self.segs[first]
-        c0 = s0.kind == "cycle"
-        root = _Node(1 << first, s0.mask if c0 else 0, s0.nodes,
-                     frozenset() if c0 else s0.nodes, self.cells_at[first])
-        seq = [first]
-        top = self.expand(root, seq, order_key)
+        top = self.expand(1 << first, s0.mask if s0.kind == "cycle" else 0, seq, order_key)
         stack = [top] if isinstance(top, _Frame) else []
+        n_last = len(self.segs) - 1
         while stack:
             frame = stack[-1]
             pushed = False
@@ -236,26 +260,35 @@ class _Search:
                     frame.any_ok = True  # enough found: unwind without marking dead
                     frame.pos = len(frame.cand)
                     break
+                if self.budget <= 0 and len(seq) < n_last:
+                    # Out of budget, a child could only complete if it were the last
+                    # segment: the remaining children all fail, and nothing is marked.
+                    frame.pos = len(frame.cand)
+                    break
                 k = frame.cand[frame.pos]
                 frame.pos += 1
-                if not self.admissible(k, frame.node):
+                if not self.admissible(k, frame.merged):
                     continue
-                seq.append(k)
-                sub = self.expand(self.child(frame.node, k), seq, order_key)
+                s = self.segs[k]
+                self._push(k, seq)
+                sub = self.expand(frame.visited | (1 << k),
+                                  frame.merged ^ s.mask if s.kind == "cycle" else frame.merged,
+                                  seq, order_key)
                 if isinstance(sub, _Frame):
                     stack.append(sub)
                     pushed = True
                     break
                 frame.any_ok |= sub
-                seq.pop()
+                self._pop(seq)
             if pushed:
                 continue
             stack.pop()
             if not frame.any_ok and self.budget > 0:
-                self.dead.add(frame.node.visited)  # explored without completion: exact pruning
+                self.dead.add(frame.visited)  # explored without completion: exact pruning
             if stack:
                 stack[-1].any_ok |= frame.any_ok
-                seq.pop()
+                self._pop(seq)
+        self._pop(seq)
 
 
 def cyclic_merging_search(table: EdgeTable, component: Component, *,
@@ -298,8 +331,7 @@ def cyclic_merging_search(table: EdgeTable, component: Component, *,
                                      segs[k].y, k))
     xs = np.array([s.x for s in segs])
     scale = float(np.std(xs)) / max(1.0, np.sqrt(n)) if n > 1 else 1.0
-    cells_at = [_cell_nodes(table, s.mask) if s.kind == "cycle" else frozenset() for s in segs]
-    search = _Search(segs, cells_at, MergeCache(table))
+    search = _Search(table, segs)
     found: list[tuple[int, ...]] = []
     total = 0
     for run in range(max(1, n_restarts)):
