@@ -50,7 +50,8 @@ def optimality_instance(prob) -> dict:
     circuits = list(eulerian_circuits(sim))
     tours = [t for c in circuits for t in orbit(c)]
     single = coster.evaluate(tours)["single"]
-    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False)
+    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False,
+                    include_scc_tour=False)  # the regulated set only: Theorem 1
     hcmr = float(sum(r.length for r in res.robots))
     k = int(np.argmin(single))
     opt = float(single[k])

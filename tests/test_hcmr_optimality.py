@@ -33,7 +33,8 @@ REL_TOL = DATA["rel_tol"]
 def _gap(prob) -> tuple[float, float, float]:
     tours = [t for c in eulerian_circuits(prob.graphs.sim) for t in orbit(c)]
     single = TourCoster(prob).evaluate(tours)["single"]
-    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False)
+    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False,
+                    include_scc_tour=False)  # the regulated set only: Theorem 1
     hcmr = float(sum(r.length for r in res.robots))
     opt = float(single.min())
     return hcmr, opt, (hcmr - opt) / opt

@@ -56,7 +56,9 @@ coster of stage 6) and this module (stage 6, :func:`hcmr_tours`,
 6. :func:`plan_hcmr`: every candidate tour is checked for Morse
    boundedness; the Morse-bounded ones (all candidates if none is) are
    ranked by their single-robot realised length and the best
-   ``max_allocations`` go through the balanced N-way split; the least
+   ``max_allocations`` go through the balanced N-way split, together with
+   the SCC tour (:func:`~doublecover.routing.tours.scc_tour`, the tour of
+   G-mSCC, so that HCMR never does worse than G-mSCC); the least
    ``sum L + alpha * max t_f`` wins.
 
 Bounded search (what it costs)
@@ -105,6 +107,7 @@ from doublecover.routing.hcmr.cms import (
     merge_is_valid,
 )
 from doublecover.routing.hcmr.costing import TourCoster
+from doublecover.routing.tours import scc_tour
 
 __all__ = [
     "BpMode",
@@ -268,7 +271,8 @@ def hcmr_tours(problem: PlanningProblem, *, rng: np.random.Generator | int | Non
     return HcmrCandidates(tuple(tours), stats)
 def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
               max_allocations: int = 8, restrict_to_bounded: bool = True,
-              merge_cells: bool = True, **search: Any) -> RoutingResult:
+              merge_cells: bool = True, include_scc_tour: bool = True,
+              **search: Any) -> RoutingResult:
     """HCMR planner: regulated tours, Morse-bounded set, best balanced split.
 
     Parameters
@@ -287,6 +291,10 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         (:func:`~doublecover.routing.realise.realise_tour`).  The candidates
         are ranked by the per-cell realisation (:class:`TourCoster`) either
         way; False makes the plan's length exactly the coster's.
+    include_scc_tour : bool
+        Also allocate G-mSCC's tour (:func:`~doublecover.routing.tours.scc_tour`),
+        so that the plan is never worse than G-mSCC's.  False leaves only
+        the regulated tours (the set Theorem 1 is about).
     **search
         Passed to :func:`hcmr_tours`.
 
@@ -295,7 +303,8 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
     RoutingResult
         ``info`` holds ``n_candidates``, ``n_morse_bounded``,
         ``objective_m``, ``chosen_morse_bounded``, the chosen tour's
-        ``morse_max_excess`` and the search statistics.
+        ``morse_max_excess``, ``chosen_scc_tour`` (the SCC tour won) and
+        the search statistics.
     """
     from doublecover.routing.morse import MorseModel, morse_report
 
@@ -314,8 +323,16 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         if best is None or alloc.split.objective < best[1].split.objective - 1e-12:
             best = (i, alloc)
     assert best is not None
+    # G-mSCC's tour is always allocated too (last: it wins only when strictly better).
+    scc = tuple(scc_tour(problem.graphs.sim))
+    scc_chosen = False
+    if include_scc_tour and scc not in {tours[i] for i in pool[:max_allocations]}:
+        alloc = allocate(problem, scc, merge_cells=merge_cells)
+        if alloc.split.objective < best[1].split.objective - 1e-12:
+            scc_chosen = True
+            best = (-1, alloc)
     i, alloc = best
-    report = reports[i]
+    report = morse_report(problem, scc, model=model) if scc_chosen else reports[i]
     info = {
         "n_tours": len(pool[:max_allocations]),
         "n_candidates": len(tours),
@@ -324,6 +341,7 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         "chosen_morse_bounded": bool(report.bounded),
         "morse_max_excess": float(report.max_excess),
         "chosen_connection_m": float(alloc.chain.connection_lengths().sum()),
+        "chosen_scc_tour": scc_chosen,
         **cands.stats,
     }
     return RoutingResult(alloc.split.robots, alloc.split.connection_length, info=info)
