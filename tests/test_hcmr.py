@@ -8,11 +8,15 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from doublecover.cracks.generator import generate_crack_network
 from doublecover.graphs import TRANSIT, tour_is_eulerian
+from doublecover.pipeline import prepare
 from doublecover.routing import allocate
 from doublecover.routing.hcmr import (
     EdgeTable,
+    Hierarchy,
     TourCoster,
+    back_propagate,
     containment_hierarchy,
     cyclic_merging_search,
     disjoint_cycle_basis,
@@ -22,7 +26,8 @@ from doublecover.routing.hcmr import (
     plan_hcmr,
 )
 from doublecover.routing.hcmr.basis import _rank
-from doublecover.routing.tours import eulerian_circuits, random_tour
+from doublecover.routing.tours import eulerian_circuits, random_tour, scc_tour
+from doublecover.scenario import Scenario, TeamParams
 from hcmr_instances import small_problem
 
 SEEDS = [(s, d) for d in ("uniform", "gaussian") for s in range(12)]
@@ -187,15 +192,55 @@ def test_plan_hcmr_info_and_determinism():
     assert a.info["n_morse_bounded"] <= a.info["n_candidates"]
 
 
-def test_plan_hcmr_beats_or_ties_its_own_candidates():
-    """The plan is the best (tour, split) among the tours it allocated."""
-    prob = PROBLEMS[1]
-    res = plan_hcmr(prob, np.random.default_rng(0), max_allocations=1000)
-    from doublecover.routing.morse import MorseModel
+@pytest.mark.parametrize(("seed", "density", "n_robots"), [(0, 20, 1), (1, 30, 2), (2, 40, 3),
+                                                         (3, 25, 4)])
+def test_plan_hcmr_never_worse_than_gmscc(seed, density, n_robots):
+    """G-mSCC's tour is among HCMR's: HCMR's objective is at most G-mSCC's."""
+    ws = Scenario.rectangle(2.4, 2.0)
+    net = generate_crack_network(ws, density=density, distribution="uniform", rng=seed)
+    prob = prepare(Scenario(workspace=ws, cracks=net,
+                            team=TeamParams(n_robots=n_robots))).problem
+    res = plan_hcmr(prob, np.random.default_rng(0))
+    gmscc = allocate(prob, scc_tour(prob.graphs.sim)).split.objective
+    assert res.info["objective_m"] <= gmscc + 1e-9
+    robot, alpha = prob.scenario.robot, prob.scenario.team.alpha
+    paths = sum(r.length for r in res.robots) + alpha * max(r.duration(robot) for r in res.robots)
+    assert paths == pytest.approx(res.info["objective_m"], rel=1e-9)
 
-    cands = hcmr_tours(prob, rng=np.random.default_rng(0), continuity=MorseModel(prob).continuous)
-    best = min(allocate(prob, t).split.objective for t in cands.tours)
-    if res.info["n_morse_bounded"] == 0:
-        assert res.info["objective_m"] == pytest.approx(best, rel=1e-9)
-    else:
-        assert res.info["objective_m"] >= best - 1e-9
+
+def _deep_chain(n_links: int) -> nx.MultiGraph:
+    """A G_sim-like chain: links alternate a 2-cycle of cell edges and a crack + transit pair.
+
+    Every link is a separate CMS segment pair of one component, so the search
+    and the walk are as deep as the chain is long (2,000 links: the depth of
+    a map with 2,000 isolated cracks).
+    """
+    g = nx.MultiGraph()
+    for i in range(n_links + 1):
+        g.add_node(i, pos=np.array([float(i), 0.0]))
+    eid = 0
+    for i in range(n_links):
+        kinds = ("cell", "cell") if i % 2 == 0 else ("crack", TRANSIT)
+        for kind in kinds:
+            g.add_edge(i, i + 1, id=eid, kind=kind)
+            eid += 1
+    return g
+
+
+def test_deep_instance_has_no_recursion_limit():
+    """CMS and back propagation are iterative: 2,000 links, far past Python's recursion limit."""
+    sim = _deep_chain(2000)
+    t = EdgeTable.of(sim)
+    cycles = disjoint_cycle_basis(sim, table=t)
+    assert len(cycles) == 1000
+    hier = Hierarchy(tuple(0 for _ in cycles), tuple(None for _ in cycles),
+                     (tuple(range(len(cycles))),), ())
+    (comp,) = hierarchical_components(None, cycles, hier, table=t)
+    assert len(comp.segments) == 3000  # 1,000 cycles, 1,000 cracks, 1,000 transits
+    res = cyclic_merging_search(t, comp, rng=0, n_restarts=1, max_expansions=10_000,
+                                max_per_component=2)
+    assert not res.relaxed
+    for seq in res.sequences:
+        assert sorted(seq) == list(range(len(comp.segments)))
+    tour = back_propagate(None, t, [comp.segments[k] for k in res.sequences[0]])
+    assert tour_is_eulerian(sim, tour)

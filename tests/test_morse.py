@@ -69,13 +69,98 @@ def test_report_formula_and_symmetry(hole_problem):
         assert min(bounded) <= min(unbounded)
 
 
+def _roles(prob):
+    """Edge data of the hole map by role: the left, lower, upper, right cells, crack, transit."""
+    sim = prob.graphs.sim
+    cells, out = [], {}
+    for u, v, k, d in sim.edges(keys=True, data=True):
+        if d["kind"] == "cell":
+            c = prob.decomposition.cells[d["cell"]].polygon.centroid
+            cells.append(((c.x, c.y), (u, v, k)))
+        else:
+            out[d["kind"]] = (u, v, k)
+    cells.sort()
+    (left, (lo, up), right) = cells[0][1], sorted(cells[1:3], key=lambda c: c[0][1]), cells[3][1]
+    out.update(left=left, lower=lo[1], upper=up[1], right=right)
+    return out
+
+
+def _walk(prob, edges, start):
+    """Orient a list of (u, v, key) edges into a walk from ``start``."""
+    node, out = start, []
+    for u, v, k in edges:
+        assert node in (u, v)
+        nxt = v if node == u else u
+        out.append((node, nxt, k))
+        node = nxt
+    assert node == start
+    return out
+
+
+def test_fig3_through_the_crack_is_bounded_past_the_saddle_is_not(hole_problem):
+    """Paper Fig. 2d / 3: around a hole, go from one side cell to the other through the crack.
+
+    Left cell, lower cell, crack back, upper cell, right cell, transit home:
+    every attachment continuous.  Lower cell straight into the upper cell
+    meets only at the saddle point: one discontinuity, excess 1/2.
+    """
+    prob = hole_problem
+    r = _roles(prob)
+    sim = prob.graphs.sim
+    start = min(sim.nodes, key=lambda n: sim.nodes[n]["pos"][0])
+    ids = {role: sim[u][v][k]["id"] for role, (u, v, k) in r.items()}
+    through = _walk(prob, [r[x] for x in ("left", "lower", "crack", "upper", "right", "transit")],
+                    start)
+    saddle = _walk(prob, [r[x] for x in ("left", "lower", "upper", "crack", "right", "transit")],
+                   start)
+    m = MorseModel(prob)
+    good, bad = morse_report(prob, through, model=m), morse_report(prob, saddle, model=m)
+    assert good.bounded and good.discontinuities == () and good.max_excess == pytest.approx(0.0)
+    assert not bad.bounded
+    assert bad.discontinuities == ((ids["lower"], ids["upper"]),)
+    assert bad.max_excess == pytest.approx(0.5)
+    assert good.n_attachments == bad.n_attachments == 4  # five work edges, one transit
+    # HCMR picks a Morse-bounded tour on this map.
+    from doublecover.routing.hcmr import plan_hcmr
+
+    assert plan_hcmr(prob, np.random.default_rng(0)).info["chosen_morse_bounded"]
+
+
+def _expected_excess(prob, tour, m):
+    """For disc cells: the most discontinuous attachments in one sub-path, over two."""
+    sim = prob.graphs.sim
+    kinds = [sim[u][v][k]["kind"] for u, v, k in tour]
+    ids = [sim[u][v][k]["id"] for u, v, k in tour]
+    n = len(tour)
+    pairs = [(i, (i + 1) % n) for i in range(n) if "transit" not in (kinds[i], kinds[(i + 1) % n])]
+    disc = {i for i, j in pairs if not m.continuous(ids[i], ids[j])}
+    if "transit" not in kinds:
+        # A cyclic sub-path holds at most n - 1 of the n attachments: leave out a continuous one.
+        return len(pairs), 0.5 * (len(disc) - (len(disc) == n))
+    worst, run = 0, 0
+    start = kinds.index("transit")
+    for step in range(1, n + 1):
+        i = (start + step) % n
+        if kinds[i] == "transit":
+            run = 0
+        elif (i - 1) % n in disc:
+            run += 1
+        worst = max(worst, run)
+    return len(pairs), 0.5 * worst
+
+
 @pytest.mark.parametrize("seed", range(8))
-def test_reports_on_small_instances(seed):
+def test_excess_counts_discontinuities_on_small_instances(seed):
+    """TC - MB of the worst sub-path is half its discontinuities (disc cells, Lemma 1)."""
     prob = small_problem(seed, "uniform")
     if prob is None:
         pytest.skip("instance too large")
     m = MorseModel(prob)
+    if any(c.tc != 0.5 for c in m.cells.values()):
+        pytest.skip("a manifold cell with holes")
     for t in list(eulerian_circuits(prob.graphs.sim, limit=50)):
         rep = morse_report(prob, t, model=m)
-        assert rep.n_attachments >= 0
-        assert rep.bounded == (rep.max_excess <= 1e-12)
+        n_att, excess = _expected_excess(prob, t, m)
+        assert rep.n_attachments == n_att
+        assert rep.max_excess == pytest.approx(excess, abs=1e-12)
+        assert rep.bounded == (excess == 0)
