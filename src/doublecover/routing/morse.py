@@ -253,7 +253,8 @@ def morse_report(problem: PlanningProblem, tour: Sequence[tuple[int, int, int]],
     -----
     Every interval of the tour between transits (cyclic intervals when the
     tour has no transit) is checked with the formula of the module
-    docstring, using prefix sums: ``O(n^2)`` numpy work for n edges.
+    docstring, using prefix sums: ``O(n^2)`` numpy work for n edges, in
+    blocks of start points (``O(n)`` memory).
     """
     model = MorseModel(problem) if model is None else model
     runs, cyclic = _work_runs(tour, problem)
@@ -271,31 +272,44 @@ def morse_report(problem: PlanningProblem, tour: Sequence[tuple[int, int, int]],
         n_pairs_own = n if cyclic else n - 1
         n_att += n_pairs_own
         disc.extend((seq[i], seq[i + 1]) for i in range(n_pairs_own) if not cont[i])
-        # Interval [i, j] (j - i < n): TC = sum holes + (sum nbd - continuous pairs inside) / 2.
-        ph = np.concatenate([[0.0], np.cumsum(holes)])
-        pb = np.concatenate([[0.0], np.cumsum(nbd)])
-        pc = np.concatenate([[0.0], np.cumsum(cont)])
-        i = np.arange(n)[:, None]
-        length = np.arange(1, n + 1)[None, :]
-        j = i + length - 1
-        valid = j < len(seq)
-        j = np.minimum(j, len(seq) - 1)
-        tc = (ph[j + 1] - ph[i]) + 0.5 * ((pb[j + 1] - pb[i]) - (pc[j] - pc[i]))
-        mb = _running_max(tcs, n)
-        excess = np.where(valid, tc - mb, -np.inf)
-        worst = max(worst, float(excess.max()))
+        worst = max(worst, _worst_excess(tcs, holes, nbd, cont, n))
     worst = 0.0 if not np.isfinite(worst) else worst
     return MorseReport(worst <= 1e-12, worst, tuple(disc), n_att, float(connection_length))
 
 
-def _running_max(tcs: np.ndarray, n: int) -> np.ndarray:
-    """(n, n): max of ``tcs[i .. i + L - 1]`` for start i and length L."""
-    out = np.empty((n, n))
-    for i in range(n):
+def _worst_excess(tcs: np.ndarray, holes: np.ndarray, nbd: np.ndarray, cont: np.ndarray, n: int,
+                  *, block: int = 256) -> float:
+    """``max TC - MB`` over the intervals [i, i + L - 1] (i < n, L <= n) of a run.
+
+    Interval [i, j]: TC = sum holes + (sum nbd - continuous pairs inside) / 2,
+    from prefix sums.  Rows (start points) go in blocks, so memory is
+    O(block x n), not O(n^2), on long runs.
+    """
+    ph = np.concatenate([[0.0], np.cumsum(holes)])
+    pb = np.concatenate([[0.0], np.cumsum(nbd)])
+    pc = np.concatenate([[0.0], np.cumsum(cont)])
+    n_seq = len(tcs)
+    length = np.arange(1, n + 1)[None, :]
+    worst = -np.inf
+    for lo in range(0, n, block):
+        i = np.arange(lo, min(n, lo + block))[:, None]
+        j = i + length - 1
+        valid = j < n_seq
+        j = np.minimum(j, n_seq - 1)
+        tc = (ph[j + 1] - ph[i]) + 0.5 * ((pb[j + 1] - pb[i]) - (pc[j] - pc[i]))
+        mb = _running_max(tcs, n, i[:, 0])
+        worst = max(worst, float(np.where(valid, tc - mb, -np.inf).max()))
+    return worst
+
+
+def _running_max(tcs: np.ndarray, n: int, rows: np.ndarray) -> np.ndarray:
+    """(len(rows), n): max of ``tcs[i .. i + L - 1]`` for start i in rows and length L."""
+    out = np.empty((len(rows), n))
+    for r, i in enumerate(rows):
         seg = tcs[i: i + n]
         m = np.maximum.accumulate(seg)
-        out[i, : len(m)] = m
-        out[i, len(m):] = m[-1]
+        out[r, : len(m)] = m
+        out[r, len(m):] = m[-1]
     return out
 
 
