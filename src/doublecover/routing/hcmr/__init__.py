@@ -258,7 +258,14 @@ def hcmr_tours(problem: PlanningProblem, *, rng: np.random.Generator | int | Non
             if tour not in seen:
                 seen.add(tour)
                 tours.append(tour)
-    stats = {
+    return HcmrCandidates(tuple(tours), _stats(cycles, hier, comps, results, choice_sets))
+
+
+def _stats(cycles: Sequence[Cycle], hier: Hierarchy, comps: Sequence[Component],
+           results: Sequence[CmsResult], choice_sets: Sequence[tuple[int, ...]]
+           ) -> dict[str, Any]:
+    """Sizes of the basis, hierarchy and search (JSON-ready)."""
+    return {
         "n_cycles": len(cycles),
         "n_levels": len(hier.levels),
         "n_components": len(comps),
@@ -268,7 +275,6 @@ def hcmr_tours(problem: PlanningProblem, *, rng: np.random.Generator | int | Non
         "cms_relaxed_components": int(sum(r.relaxed for r in results)),
         "n_global_sequences": len(choice_sets),
     }
-    return HcmrCandidates(tuple(tours), stats)
 def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
               max_allocations: int = 8, restrict_to_bounded: bool = True,
               merge_cells: bool = True, include_scc_tour: bool = True,
