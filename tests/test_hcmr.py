@@ -185,7 +185,8 @@ def test_plan_hcmr_info_and_determinism():
     prob = PROBLEMS[0]
     a = plan_hcmr(prob, np.random.default_rng(5))
     b = plan_hcmr(prob, np.random.default_rng(5))
-    for key in ("n_candidates", "n_morse_bounded", "objective_m", "chosen_morse_bounded"):
+    for key in ("n_candidates", "n_morse_bounded", "objective_m", "chosen_morse_bounded",
+                "chosen_scc_tour"):
         assert key in a.info
     assert a.info == b.info
     assert [r.xy().tolist() for r in a.robots] == [r.xy().tolist() for r in b.robots]
