@@ -43,6 +43,12 @@ REL_TOL = 1e-9
 
 def optimality_instance(prob) -> dict:
     """Exhaustive check of one small instance: HCMR best vs every Eulerian circuit."""
+    import dataclasses
+
+    from doublecover.routing import Conditions
+
+    # Tours under a fixed realisation: the polish would reorder their items.
+    prob = dataclasses.replace(prob, conditions=Conditions(polish=False))
     sim = prob.graphs.sim
     coster = TourCoster(prob)
     from hcmr_instances import orbit
@@ -50,7 +56,8 @@ def optimality_instance(prob) -> dict:
     circuits = list(eulerian_circuits(sim))
     tours = [t for c in circuits for t in orbit(c)]
     single = coster.evaluate(tours)["single"]
-    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False)
+    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False,
+                    include_scc_tour=False)  # the regulated set only: Theorem 1
     hcmr = float(sum(r.length for r in res.robots))
     k = int(np.argmin(single))
     opt = float(single[k])

@@ -12,6 +12,7 @@ so that a change that fixes one shows up as an XPASS.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -19,6 +20,7 @@ import numpy as np
 import pytest
 
 from doublecover.pipeline import prepare
+from doublecover.routing import Conditions
 from doublecover.routing.hcmr import TourCoster, plan_hcmr
 from doublecover.routing.tours import eulerian_circuits
 from doublecover.scenario import Scenario
@@ -31,9 +33,12 @@ REL_TOL = DATA["rel_tol"]
 
 
 def _gap(prob) -> tuple[float, float, float]:
+    # The theorem is about tours under a fixed realisation: no polish reordering.
+    prob = dataclasses.replace(prob, conditions=Conditions(polish=False))
     tours = [t for c in eulerian_circuits(prob.graphs.sim) for t in orbit(c)]
     single = TourCoster(prob).evaluate(tours)["single"]
-    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False)
+    res = plan_hcmr(prob, np.random.default_rng(0), merge_cells=False,
+                    include_scc_tour=False)  # the regulated set only: Theorem 1
     hcmr = float(sum(r.length for r in res.robots))
     opt = float(single.min())
     return hcmr, opt, (hcmr - opt) / opt
