@@ -11,6 +11,7 @@ All units are SI: metres, seconds, radians.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -26,6 +27,36 @@ from doublecover.errors import InvalidScenarioError
 
 #: The paper's workspace (indoor test site), metres.
 PAPER_WORKSPACE = (4.7, 4.5)
+
+# ---------------------------------------------------------------- size limits
+# Inputs beyond these are refused at once with a one-line error instead of
+# being planned for hours or until memory runs out.  Work is counted in the
+# units that the planner's cost grows with: the site in sensing footprints
+# (area / r^2), the cracks in filling radii (length / a), raster maps in
+# pixels.  The shared maps and the scaling sweep (up to 25x the paper's site)
+# stay far below every limit.
+
+#: Largest team size N.  (1,000 robots plan in ~15 s on a small map.)
+MAX_ROBOTS = 1000
+#: Largest site in sensing footprints, ``area(W) / r**2``: about 2,600x the
+#: paper's site (380 footprints), a 236 m x 236 m square for the paper's r.
+MAX_SITE_FOOTPRINTS = 1_000_000
+#: Largest total crack length in filling radii, ``length / a``: about 230x the
+#: densest shared map (U100: 15 m, 217 radii), 3.45 km for the paper's a.
+MAX_CRACK_RADII = 50_000
+#: Largest raster crack map [pixels], about 12,200 x 12,200 (Pillow warns from
+#: 89 M pixels and refuses from 179 M; this limit replaces its guess).
+MAX_IMAGE_PIXELS = 150_000_000
+#: Largest share of crack pixels in a raster map: the shared maps have 0.02-0.5 %.
+MAX_CRACK_FRACTION = 0.25
+#: Most connected crack-pixel components a raster map may have per image side
+#: (``sqrt(H W)`` px), at least :data:`MIN_COMPONENT_LIMIT`: the shared maps
+#: have 1-8 on ~3,000 px, a noise image thousands.
+MAX_COMPONENTS_PER_SIDE = 2.0
+MIN_COMPONENT_LIMIT = 100
+#: Largest skeleton length of a raster map, in image sides ``sqrt(H W)``: the
+#: shared maps' skeletons are 1-3 sides long, a noise image's 50 to 700.
+MAX_SKELETON_SIDES = 50.0
 
 
 @dataclass(frozen=True)
@@ -116,6 +147,9 @@ class TeamParams:
         if self.n_robots < 1:
             raise InvalidScenarioError(
                 f"the team needs at least one robot, got N = {self.n_robots}")
+        if self.n_robots > MAX_ROBOTS:
+            raise InvalidScenarioError(
+                f"a team of N = {self.n_robots} robots exceeds the limit of {MAX_ROBOTS} robots")
         if (isinstance(self.alpha, bool) or not isinstance(self.alpha, (int, float))
                 or not math.isfinite(self.alpha) or self.alpha < 0):
             raise InvalidScenarioError(
@@ -229,6 +263,7 @@ class Scenario:
             raise InvalidScenarioError("the workspace polygon is invalid or has zero area")
         if not self.cracks.polylines:
             raise InvalidScenarioError("the crack map is empty: there is nothing to service")
+        check_size(ws, self.cracks, self.robot)
         tol = 1e-9 * max(1.0, math.sqrt(ws.area))
         grown = ws.buffer(tol)
         for i, pl in enumerate(self.cracks.polylines):
@@ -290,29 +325,88 @@ class Scenario:
         unknown = set(data) - allowed
         if unknown:
             raise InvalidScenarioError(f"unknown scenario key(s): {', '.join(sorted(unknown))}")
-        if "cracks" not in data or "workspace" not in data:
-            raise InvalidScenarioError("a scenario needs 'workspace' and 'cracks'")
-        wsd = data["workspace"]
-        try:
-            if len(wsd) == 2 and all(isinstance(v, (int, float)) for v in wsd):
-                ws = cls.rectangle(float(wsd[0]), float(wsd[1]))
-            else:
-                ws = Polygon([tuple(map(float, p)) for p in wsd])
-            cracks = CrackNetwork.from_lists(data["cracks"])
-        except (TypeError, ValueError) as exc:
-            if isinstance(exc, InvalidScenarioError):
-                raise
-            raise InvalidScenarioError(f"malformed scenario geometry: {exc}") from None
+        missing = [k for k in ("workspace", "cracks") if k not in data]
+        if missing:
+            raise InvalidScenarioError(
+                f"the scenario has no {' and no '.join(repr(k) for k in missing)}: a scenario "
+                "needs 'workspace' ([l, w] or [[x, y], ...]) and 'cracks' ([[[x, y], ...], ...])")
         return cls(
-            workspace=ws,
-            cracks=cracks,
+            workspace=_workspace_from(data["workspace"]),
+            cracks=_cracks_from(data["cracks"]),
             robot=RobotParams.from_dict(data.get("robot") or {}),
             team=TeamParams.from_dict(data.get("team") or {}),
-            start_poses=(None if data.get("start_poses") is None
-                         else np.asarray(data["start_poses"], float)),
-            sweep_angle=float(data.get("sweep_angle", 0.0)),
+            start_poses=_start_poses_from(data.get("start_poses")),
+            sweep_angle=_number(data.get("sweep_angle", 0.0), "sweep_angle [rad]"),
             name=str(data.get("name", "scenario")),
         )
+
+
+def check_size(workspace: Polygon, cracks: CrackNetwork, robot: RobotParams) -> None:
+    """Refuse sites and crack networks beyond :data:`MAX_SITE_FOOTPRINTS` / :data:`MAX_CRACK_RADII`.
+
+    Raises
+    ------
+    InvalidScenarioError
+        Naming the size, the limit and the robot radius it is measured with.
+    """
+    footprints = workspace.area / robot.r ** 2
+    if footprints > MAX_SITE_FOOTPRINTS:
+        minx, miny, maxx, maxy = workspace.bounds
+        raise InvalidScenarioError(
+            f"the workspace ({maxx - minx:.4g} m x {maxy - miny:.4g} m, {workspace.area:.4g} m^2) "
+            f"is {footprints:.3g} sensing footprints r^2 (r = {robot.r} m), more than the limit "
+            f"of {MAX_SITE_FOOTPRINTS:,}")
+    radii = cracks.length / robot.a
+    if radii > MAX_CRACK_RADII:
+        raise InvalidScenarioError(
+            f"the cracks are {cracks.length:.4g} m long, {radii:.3g} filling radii "
+            f"(a = {robot.a} m), more than the limit of {MAX_CRACK_RADII:,}")
+
+
+def _number(value: Any, what: str) -> float:
+    """A finite float from a number (not a bool), else a one-line error naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidScenarioError(f"{what} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise InvalidScenarioError(f"{what} must be finite, got {value}")
+    return float(value)
+
+
+def _points(value: Any, what: str, width: int) -> np.ndarray:
+    """A (K, width) float array from a list of ``width``-number rows, else a one-line error."""
+    rows = value if isinstance(value, (list, tuple, np.ndarray)) else None
+    if rows is None or not all(isinstance(r, (list, tuple, np.ndarray)) and len(r) == width
+                               for r in rows):
+        raise InvalidScenarioError(f"{what} must be a list of {width}-number rows")
+    try:
+        return np.array([[_number(v, what) for v in r] for r in rows], dtype=float
+                        ).reshape(-1, width)
+    except InvalidScenarioError:
+        raise InvalidScenarioError(f"{what} must hold only finite numbers") from None
+
+
+def _workspace_from(value: Any) -> Polygon:
+    if (isinstance(value, (list, tuple)) and len(value) == 2
+            and not any(isinstance(v, (list, tuple)) for v in value)):
+        return Scenario.rectangle(_number(value[0], "workspace length"),
+                                  _number(value[1], "workspace width"))
+    xy = _points(value, "workspace (a list of [x, y] vertices, or [length, width])", 2)
+    if len(xy) < 3:
+        raise InvalidScenarioError(f"the workspace polygon needs 3 or more vertices, got {len(xy)}")
+    return Polygon(xy)
+
+
+def _cracks_from(value: Any) -> CrackNetwork:
+    if not isinstance(value, (list, tuple)):
+        raise InvalidScenarioError(
+            f"'cracks' must be a list of polylines [[x, y], ...], got {type(value).__name__}")
+    return CrackNetwork(tuple(_points(p, f"crack {i}", 2) for i, p in enumerate(value)))
+
+
+def _start_poses_from(value: Any) -> np.ndarray | None:
+    if value is None:
+        return None
+    return _points(value, "start_poses (one [x, y, heading] row per robot)", 3)
 
 
 def _checked_keys(data: Mapping[str, Any], klass: type, section: str) -> dict[str, Any]:
@@ -327,21 +421,49 @@ def _checked_keys(data: Mapping[str, Any], klass: type, section: str) -> dict[st
     return dict(data)
 
 
+@functools.cache
+def _yaml_loader() -> type:
+    """``yaml.SafeLoader`` that also reads ``1e-9`` / ``2E5`` as floats (YAML 1.2).
+
+    YAML 1.1, which PyYAML implements, needs a dot in a float, so
+    ``kappa_max: 1e-9`` would arrive as the string ``'1e-9'``.
+    """
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+        list("-+0123456789"))
+    return Loader
+
+
 def read_mapping_file(path: str | Path) -> dict[str, Any]:
-    """Read a YAML or JSON file holding a mapping, with one-line errors."""
+    """Read a YAML or JSON file holding a mapping, with one-line errors.
+
+    YAML numbers in exponent notation without a dot (``1e-9``) are floats.
+    """
     import yaml
 
     p = Path(path)
+    kind = "JSON" if p.suffix.lower() == ".json" else "YAML"
     try:
         text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InvalidScenarioError(f"{p} is not a UTF-8 text file") from None
     except OSError as exc:
         raise InvalidScenarioError(f"cannot read {p}: {exc.strerror or exc}") from None
     try:
-        data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
+        data = json.loads(text) if kind == "JSON" else yaml.load(text, Loader=_yaml_loader())
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        kind = "JSON" if p.suffix.lower() == ".json" else "YAML"
         raise InvalidScenarioError(f"{p} is not valid {kind}: {first}") from None
+    except RecursionError:
+        raise InvalidScenarioError(f"{p} is nested too deeply to be a {kind} scenario") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
