@@ -15,6 +15,15 @@ Raster maps (``.png``, ``.jpg``, ``.jpeg``, ``.mat``) go through
    cached on disk and cost ~2 s of JIT compilation on the first call of each
    process; the pixel-graph kernels are cached, and tracing ~10^4 pixels in
    Python takes ~20 ms, so the cold first call stays near the warm one;
+   before tracing, masks that are not crack drawings are refused within a
+   second or two (:func:`check_crack_mask`, then the skeleton's length):
+   more than :data:`~doublecover.scenario.MAX_IMAGE_PIXELS` pixels, more
+   than :data:`~doublecover.scenario.MAX_CRACK_FRACTION` of them crack, more
+   connected components than
+   :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE` per image side, or
+   a skeleton longer than :data:`~doublecover.scenario.MAX_SKELETON_SIDES`
+   image sides (noise images and photographs, whose tracing would take
+   minutes and gigabytes);
 4. spur pruning: a branch from a junction to a free end shorter than
    ``min_spur`` is removed (repeatedly, never emptying a junction), as is any
    connected fragment shorter than ``min_spur``;
@@ -39,6 +48,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,16 +58,29 @@ import numpy as np
 from shapely.geometry import Polygon, box
 
 from doublecover.errors import InvalidScenarioError
-from doublecover.scenario import PAPER_WORKSPACE, CrackNetwork
+from doublecover.scenario import (
+    MAX_COMPONENTS_PER_SIDE,
+    MAX_CRACK_FRACTION,
+    MAX_IMAGE_PIXELS,
+    MAX_SKELETON_SIDES,
+    MIN_COMPONENT_LIMIT,
+    PAPER_WORKSPACE,
+    CrackNetwork,
+    RobotParams,
+)
 
-__all__ = ["load_crack_map", "raster_to_network", "read_raster_mask", "RasterFrame"]
+__all__ = ["check_crack_mask", "load_crack_map", "raster_to_network", "read_raster_mask",
+           "RasterFrame"]
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}
 _MAT_SUFFIXES = {".mat"}
 _GEOJSON_SUFFIXES = {".geojson", ".json"}
 
-#: Default spur / fragment length [m]: the paper's filling radius a.
-DEFAULT_MIN_SPUR = 0.069
+#: Default spur / fragment length [m]: the default robot's filling radius a
+#: (the CLI passes the configured ``robot.a``).
+DEFAULT_MIN_SPUR = RobotParams().a
+#: Deepest nesting of GeoJSON objects (FeatureCollection > Feature > geometry).
+_MAX_GEOJSON_DEPTH = 8
 
 
 @dataclass(frozen=True)
@@ -106,7 +129,8 @@ def load_crack_map(
         Metres per pixel for raster maps (> 0); ignored for GeoJSON.
     min_spur : float
         Spurs (junction-to-tip branches) and isolated fragments shorter than
-        this are dropped from raster maps [m].
+        this are dropped from raster maps [m]; the design prunes at the
+        robot's filling radius ``a``, which is the default's value.
 
     Returns
     -------
@@ -118,7 +142,8 @@ def load_crack_map(
     ------
     InvalidScenarioError
         Unreadable file, unknown suffix, empty map, non-finite coordinates,
-        non-positive scale, or a GeoJSON geometry that is not a line.
+        non-positive scale, a GeoJSON geometry that is not a line, or a raster
+        that is too large or not a crack mask (:func:`check_crack_mask`).
 
     Examples
     --------
@@ -168,21 +193,93 @@ def read_raster_mask(path: Path) -> np.ndarray:
 def _read_image_grey(path: Path) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
+    # Pillow's decompression-bomb guard (a warning from 89 M pixels, an error
+    # from 179 M) is replaced by the explicit MAX_IMAGE_PIXELS.
     try:
-        with Image.open(path) as im:
-            im.load()
-            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
-                rgba = im.convert("RGBA")
-                white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
-                im2 = Image.alpha_composite(white, rgba)
-            else:
-                im2 = im
-            grey = np.asarray(im2.convert("L"), dtype=np.uint8)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                _check_pixels(im.size[1], im.size[0], path.name)
+                im.load()
+                if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P"
+                                                      and "transparency" in im.info):
+                    rgba = im.convert("RGBA")
+                    white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
+                    im2 = Image.alpha_composite(white, rgba)
+                else:
+                    im2 = im
+                grey = np.asarray(im2.convert("L"), dtype=np.uint8)
     except FileNotFoundError:
         raise InvalidScenarioError(f"cannot read crack map {path}: no such file") from None
+    except Image.DecompressionBombError:
+        raise InvalidScenarioError(
+            f"{path.name} is too large: more than the limit of {MAX_IMAGE_PIXELS:,} pixels for "
+            "crack maps (downscale it and give --scale)") from None
     except (OSError, UnidentifiedImageError, ValueError) as exc:
         raise InvalidScenarioError(f"cannot read crack map {path}: {exc}") from None
     return grey
+
+
+def _check_pixels(h_px: int, w_px: int, name: str) -> None:
+    if h_px * w_px > MAX_IMAGE_PIXELS:
+        raise InvalidScenarioError(
+            f"{name} is too large: {w_px} x {h_px} = {w_px * h_px:,} pixels, more than the "
+            f"limit of {MAX_IMAGE_PIXELS:,} for crack maps (downscale it and give --scale)")
+
+
+def check_crack_mask(mask: np.ndarray, name: str) -> None:
+    """Refuse a boolean raster (H, W) that is too large or too unlike a crack map.
+
+    A crack map is a few thin curves: a small share of the pixels in few
+    connected components.  Noise images, photographs and speckle have a
+    large share or thousands of components, and tracing them would take
+    minutes and gigabytes.  Takes a second or two on the largest accepted
+    image.  :func:`raster_to_network` calls it before thinning, and checks
+    the skeleton's length (:data:`~doublecover.scenario.MAX_SKELETON_SIDES`)
+    before tracing.
+
+    Raises
+    ------
+    InvalidScenarioError
+        Naming the measured value and the limit
+        (:data:`~doublecover.scenario.MAX_IMAGE_PIXELS`,
+        :data:`~doublecover.scenario.MAX_CRACK_FRACTION`,
+        :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE`).
+    """
+    from scipy import ndimage
+
+    h_px, w_px = mask.shape
+    _check_pixels(h_px, w_px, name)
+    share = np.count_nonzero(mask) / mask.size
+    if share > MAX_CRACK_FRACTION:
+        raise InvalidScenarioError(
+            f"{name} does not look like a crack map: {100 * share:.0f} % of its pixels are "
+            f"crack, more than the limit of {100 * MAX_CRACK_FRACTION:.0f} % "
+            "(noise or a photograph?)")
+    # A central window first: labelling a large noise image takes seconds,
+    # its middle alone already has far too many components.
+    win = 2048
+    r0, c0 = max(0, (h_px - win) // 2), max(0, (w_px - win) // 2)
+    centre = mask[r0:r0 + win, c0:c0 + win]
+    for part in ((centre, mask) if centre.size < mask.size else (mask,)):
+        limit = max(MIN_COMPONENT_LIMIT, int(MAX_COMPONENTS_PER_SIDE * math.sqrt(part.size)))
+        _, n = ndimage.label(part, structure=np.ones((3, 3), dtype=bool))
+        if n > limit:
+            where = (f"{part.shape[1]} x {part.shape[0]} px image" if part is mask
+                     else f"central {part.shape[1]} x {part.shape[0]} px")
+            raise InvalidScenarioError(
+                f"{name} does not look like a crack map: {n:,} separate crack-pixel blobs "
+                f"in its {where}, more than the limit of {limit:,} (noise or a photograph?)")
+
+
+def _check_skeleton(skel: np.ndarray, name: str) -> None:
+    """Refuse a skeleton longer than ``MAX_SKELETON_SIDES`` image sides ``sqrt(H W)``."""
+    sides = float(np.count_nonzero(skel)) / math.sqrt(skel.size)
+    if sides > MAX_SKELETON_SIDES:
+        raise InvalidScenarioError(
+            f"{name} does not look like a crack map: its thinned cracks are {sides:.0f} image "
+            f"sides long, more than the limit of {MAX_SKELETON_SIDES:.0f} "
+            "(noise, a photograph or texture?)")
 
 
 def _image_mask(grey: np.ndarray, name: str) -> np.ndarray:
@@ -199,7 +296,12 @@ def _read_mat(path: Path) -> np.ndarray:
     import scipy.io
 
     try:
+        for var, shape, _ in scipy.io.whosmat(path):
+            if len(shape) == 2:
+                _check_pixels(int(shape[0]), int(shape[1]), f"{path.name}:{var}")
         data = scipy.io.loadmat(path)
+    except InvalidScenarioError:
+        raise
     except FileNotFoundError:
         raise InvalidScenarioError(f"cannot read crack map {path}: no such file") from None
     except Exception as exc:  # scipy raises ValueError, TypeError, MatReadError ...
@@ -258,8 +360,10 @@ def raster_to_network(
         raise InvalidScenarioError(f"{name}: a crack raster must be 2-D, got shape {mask.shape}")
     if not mask.any():
         raise InvalidScenarioError(f"empty map: {name} has no crack pixels")
+    check_crack_mask(mask, name)
     frame = frame_for(mask.shape, workspace=workspace, scale=scale)
     skel = mask if skeletonized else skeletonize(mask)
+    _check_skeleton(skel, name)
     if int(skel.sum()) < 2:
         raise InvalidScenarioError(f"empty map: {name} has no crack longer than one pixel")
     graph, coords = skeleton_to_csgraph(skel)
@@ -498,6 +602,10 @@ def _read_geojson(path: Path) -> CrackNetwork:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InvalidScenarioError(f"{path.name} is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise InvalidScenarioError(
+            f"{path.name} is nested too deeply to be GeoJSON (a FeatureCollection of "
+            "Features holding LineStrings needs 3 levels)") from None
     polylines: list[np.ndarray] = []
     for k, geom in enumerate(_geometries(data, path.name)):
         gtype = geom.get("type")
@@ -505,7 +613,11 @@ def _read_geojson(path: Path) -> CrackNetwork:
         if gtype == "LineString":
             parts = [coords]
         elif gtype == "MultiLineString":
-            parts = list(coords or [])
+            if not isinstance(coords, list):
+                raise InvalidScenarioError(
+                    f"{path.name}: geometry {k} (MultiLineString) needs a list of lines as "
+                    "'coordinates'")
+            parts = coords
         else:
             raise InvalidScenarioError(
                 f"{path.name}: geometry {k} is a {gtype}; only LineString and MultiLineString "
@@ -528,17 +640,27 @@ def _read_geojson(path: Path) -> CrackNetwork:
     return CrackNetwork(tuple(polylines))
 
 
-def _geometries(data: Any, name: str) -> Iterator[dict[str, Any]]:
+def _geometries(data: Any, name: str, depth: int = 0) -> Iterator[dict[str, Any]]:
     if not isinstance(data, dict) or "type" not in data:
         raise InvalidScenarioError(f"{name}: not a GeoJSON object (no 'type')")
+    if depth > _MAX_GEOJSON_DEPTH:
+        raise InvalidScenarioError(
+            f"{name}: GeoJSON objects nested more than {_MAX_GEOJSON_DEPTH} deep")
     kind = data["type"]
     if kind == "FeatureCollection":
-        for feat in data.get("features") or []:
-            yield from _geometries(feat, name)
+        features = data.get("features")
+        if features is None:
+            features = []
+        if not isinstance(features, list):
+            raise InvalidScenarioError(
+                f"{name}: 'features' of a FeatureCollection must be a list, "
+                f"got {type(features).__name__}")
+        for feat in features:
+            yield from _geometries(feat, name, depth + 1)
     elif kind == "Feature":
         geom = data.get("geometry")
         if geom is None:
             raise InvalidScenarioError(f"{name}: a Feature has no geometry")
-        yield from _geometries(geom, name)
+        yield from _geometries(geom, name, depth + 1)
     else:
         yield data
