@@ -71,7 +71,13 @@ import shapely
 from shapely.geometry import Polygon
 
 from doublecover.errors import InvalidScenarioError
-from doublecover.scenario import PAPER_WORKSPACE, CrackNetwork
+from doublecover.scenario import (
+    MAX_CRACK_RADII,
+    MAX_SITE_FOOTPRINTS,
+    PAPER_WORKSPACE,
+    CrackNetwork,
+    RobotParams,
+)
 
 __all__ = ["generate_crack_network", "target_length", "DATASET_SIGMA", "CALIBRATION"]
 
@@ -147,6 +153,15 @@ def generate_crack_network(
     -------
     CrackNetwork
 
+    Raises
+    ------
+    InvalidScenarioError
+        Bad parameters; a workspace or a total length beyond what the planner
+        accepts for the paper's robot
+        (:data:`~doublecover.scenario.MAX_SITE_FOOTPRINTS`,
+        :data:`~doublecover.scenario.MAX_CRACK_RADII`), checked before any
+        walk; or no crack fitting in the workspace.
+
     Examples
     --------
     >>> from shapely.geometry import box
@@ -168,14 +183,16 @@ def generate_crack_network(
         sigma = DATASET_SIGMA[10]
     if not (math.isfinite(sigma) and sigma > 0):
         raise InvalidScenarioError(f"sigma must be a positive fraction, got {sigma}")
-    gen = np.random.default_rng(rng)
     minx, miny, maxx, maxy = workspace.bounds
+    size_text = f"{maxx - minx:.4g} m x {maxy - miny:.4g} m"
+    total = target_length(workspace, density, distribution)
+    _check_generated_size(workspace, total, density, size_text)
+    gen = np.random.default_rng(rng)
     margin = min(0.05, 0.02 * min(maxx - minx, maxy - miny))
     inner = workspace.buffer(-margin)
     if inner.is_empty:
-        raise InvalidScenarioError("the workspace is too small for generated cracks")
+        raise InvalidScenarioError(f"the workspace ({size_text}) is too small for generated cracks")
     shapely.prepare(inner)
-    total = target_length(workspace, density, distribution)
     n_primary = max(1, int(round(_interp_table(max(density, 35.0),
                                                PRIMARY_CRACKS[distribution]))))
     mean_len = total / (n_primary * (1.0 + 0.4 * CHILD_RATE[distribution]))
@@ -219,7 +236,27 @@ def generate_crack_network(
             if child is not None:
                 cracks.append(child)
                 done += _length(child)
+    if not cracks:
+        raise InvalidScenarioError(
+            f"no crack fits: density {density:g} asks for {total:.3g} m of cracks on the "
+            f"{size_text} workspace, and a generated crack needs at least {2 * _STEP:g} m "
+            f"inside it, {margin:.3g} m from its edge")
     return CrackNetwork(tuple(cracks))
+
+
+def _check_generated_size(workspace: Polygon, total: float, density: float,
+                          size_text: str) -> None:
+    """Refuse maps the planner would refuse for the paper's robot, before walking."""
+    robot = RobotParams()
+    if workspace.area / robot.r ** 2 > MAX_SITE_FOOTPRINTS:
+        raise InvalidScenarioError(
+            f"the workspace ({size_text}) is larger than the planner's limit of "
+            f"{MAX_SITE_FOOTPRINTS:,} sensing footprints r^2 (r = {robot.r} m)")
+    if total / robot.a > MAX_CRACK_RADII:
+        raise InvalidScenarioError(
+            f"density {density:g} asks for {total:.4g} m of cracks on the {size_text} "
+            f"workspace, more than the planner's limit of {MAX_CRACK_RADII * robot.a:.4g} m "
+            f"({MAX_CRACK_RADII:,} filling radii a = {robot.a} m)")
 
 
 def _length(xy: np.ndarray) -> float:
