@@ -7,6 +7,7 @@ colour (exploration solid, transit dashed), service segments in red, start
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -85,7 +86,13 @@ def save_plan_figure(plan: Plan, path: str | Path, *, dpi: int = 130) -> Path:
 
     fig, ax = plt.subplots(figsize=(7, 6.7))
     plot_plan(plan, ax)
-    fig.tight_layout()
+    with warnings.catch_warnings():
+        # With many robots the legend is taller than the figure and
+        # tight_layout gives up (keeping the default layout) with a warning
+        # that would reach the CLI's user; the picture is still complete.
+        warnings.filterwarnings("ignore", message="Tight layout not applied",
+                                category=UserWarning)
+        fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return Path(path)
