@@ -9,12 +9,14 @@ without ``--force``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import shutil
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -57,7 +59,11 @@ def _finite_float(text: str) -> float:
 
 
 def _out_files(out: Path, names: Sequence[str], force: bool) -> dict[str, Path]:
-    """The output paths in ``out``, refusing to overwrite without ``force``."""
+    """The output paths in ``out``, refusing to overwrite without ``force``.
+
+    Creates nothing: the folder is made by :func:`_writing_into` only once
+    there is something to write, so a failed run leaves no empty folder.
+    """
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} exists and is not a folder")
     paths = {n: out / n for n in names}
@@ -65,11 +71,23 @@ def _out_files(out: Path, names: Sequence[str], force: bool) -> dict[str, Path]:
     if existing and not force:
         raise UserError(f"{existing[0]} already exists; pass --force to overwrite it "
                         "or choose another --out folder")
+    return paths
+
+
+@contextlib.contextmanager
+def _writing_into(out: Path) -> Iterator[None]:
+    """Create ``out`` for writing; if writing fails, remove it again if it is new."""
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
-    return paths
+    try:
+        yield
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -87,15 +105,44 @@ GEOJSON_TYPES = {"FeatureCollection", "Feature", "LineString", "MultiLineString"
                  "GeometryCollection", "Point", "Polygon", "MultiPolygon", "MultiPoint"}
 
 
+def _scenario_data(p: Path) -> dict[str, Any] | None:
+    """The mapping of a YAML/JSON scenario file, or None for a crack map (image, GeoJSON).
+
+    ``.yaml`` / ``.yml`` files are always scenarios; a ``.json`` file is
+    GeoJSON if it has a GeoJSON ``type`` or no scenario key, and a scenario
+    otherwise.
+    """
+    from doublecover.scenario import read_mapping_file
+
+    suffix = p.suffix.lower()
+    if suffix not in (".yaml", ".yml", ".json"):
+        return None
+    data = read_mapping_file(p)
+    if suffix == ".json":
+        if data.get("type") in GEOJSON_TYPES:
+            return None
+        if not {"workspace", "cracks"} & set(data):
+            if "type" in data:
+                return None  # GeoJSON of an unsupported type: its reader names it
+            raise InvalidScenarioError(
+                f"{p.name} is neither a scenario (no 'workspace' or 'cracks') nor GeoJSON "
+                "(no 'type')")
+    if not data:
+        raise InvalidScenarioError(
+            f"{p.name} is empty: a scenario file needs 'workspace' and 'cracks'")
+    return data
+
+
 def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence[float] | None,
                   scale: float | None, config: str | None, sweep_angle: float | None
                   ) -> tuple[Scenario, dict[str, float]]:
     """A scenario from a crack map or scenario file plus command-line overrides.
 
+    Raster maps are pruned of spurs shorter than the configured ``robot.a``.
     Returns the scenario and the time spent extracting cracks [s].
     """
     from doublecover.cracks.io import load_crack_map
-    from doublecover.scenario import RobotParams, read_mapping_file
+    from doublecover.scenario import RobotParams
 
     p = Path(path)
     if not p.exists():
@@ -108,15 +155,8 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     robot, team = (RobotParams(), TeamParams()) if config is None else load_config(config)
     ws_poly = None if workspace is None else Scenario.rectangle(*workspace)
     timings: dict[str, float] = {}
-    suffix = p.suffix.lower()
-    data = None
-    if suffix in (".yaml", ".yml"):
-        data = read_mapping_file(p)
-    elif suffix == ".json":
-        data = read_mapping_file(p)
-        if data.get("type") in GEOJSON_TYPES:
-            data = None
-    if data is not None and "cracks" in data:
+    data = _scenario_data(p)
+    if data is not None:
         sc = Scenario.from_dict(data)
         if ws_poly is not None:
             sc = sc.replace(workspace=ws_poly)
@@ -124,7 +164,7 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
             sc = sc.replace(robot=robot, team=team)
     else:
         t0 = time.perf_counter()
-        cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale)
+        cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a)
         timings["extract"] = time.perf_counter() - t0
         sc = Scenario(workspace=ws, cracks=cracks, robot=robot, team=team, name=p.stem)
     if n_robots is not None:
@@ -165,7 +205,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                 sweep_angle=args.sweep_angle)
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
     result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings)
-    write_plan_outputs(result, files)
+    with _writing_into(Path(args.out)):
+        write_plan_outputs(result, files)
     print(_summary(result.metrics))
     print(f"wrote {', '.join(str(p) for p in files.values())}")
     return 0
@@ -177,7 +218,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
     sc = Scenario.default_demo(seed=args.seed, n_robots=args.robots)
     result = plan(sc, planner=args.planner, seed=args.seed)
-    write_plan_outputs(result, files)
+    with _writing_into(Path(args.out)):
+        write_plan_outputs(result, files)
     print(f"demo: a generated density-80 crack map on the paper's {PAPER_WORKSPACE[0]} m x "
           f"{PAPER_WORKSPACE[1]} m site")
     print(_summary(result.metrics))
@@ -248,7 +290,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         names.append("simulation.gif")
     _out_files(Path(args.out), names, args.force)
     result = simulate_plan(plan, dt=args.dt, horizon=args.horizon)
-    written = write_simulation_outputs(result, Path(args.out), animation=not args.no_animation)
+    with _writing_into(Path(args.out)):
+        written = write_simulation_outputs(result, Path(args.out),
+                                           animation=not args.no_animation)
     m = result.metrics()
     print(f"simulated {m['n_robots']} robots: task time {m['task_time_s']:.1f} s, filling "
           f"coverage {m['filling_coverage']:.4f} (1 cm), tracking error p95 "

@@ -463,7 +463,7 @@ def read_mapping_file(path: str | Path) -> dict[str, Any]:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InvalidScenarioError(f"{p} is not valid {kind}: {first}") from None
     except RecursionError:
-        raise InvalidScenarioError(f"{p} is nested too deeply to be a {kind} scenario") from None
+        raise InvalidScenarioError(f"{p} is nested too deeply to read as {kind}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
