@@ -48,6 +48,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed must be >= 0 (numpy's rule), got {value}")
+    return value
+
+
 def _finite_float(text: str) -> float:
     try:
         value = float(text)
@@ -323,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="number of robots N (default: 3, or the config's team.n_robots)")
         sp.add_argument("--planner", choices=planner_names(), default=_default_planner(),
                         help="planner (default: %(default)s)")
-        sp.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+        sp.add_argument("--seed", type=_seed, default=0, help="random seed (default: 0)")
         sp.add_argument("--out", required=default_out is None, default=default_out,
                         help="output folder"
                         + (f" (default: {default_out})" if default_out else ""))
@@ -351,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--density", type=_finite_float, default=80.0,
                     help="density label as in the dataset, 35..100 (default: 80)")
     sp.add_argument("--distribution", choices=("uniform", "gaussian"), default="uniform")
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--seed", type=_seed, default=0)
     sp.add_argument("--workspace", nargs=2, type=_finite_float, metavar=("L", "W"))
     sp.add_argument("--out", required=True, help="output file (.geojson or .yaml scenario)")
     sp.add_argument("--force", action="store_true")
