@@ -126,6 +126,9 @@ def test_geojson_with_wrong_types(tmp_path: Path, capsys, data: dict, words: tup
     ({"cracks": 5}, ("'cracks' must be a list",)),
     ({"cracks": [[[0.5, 0.5], [1, 2, 3]]]}, ("crack 0", "2-number rows")),
     ({"cracks": [[[0.5, 0.5], [9.0, 1.0]]]}, ("crack 0 leaves the workspace at (9.000, 1.000)",)),
+    ({"cracks": [[[0.5, 0.5], [1e300, 1.0]]]}, ("crack 0 leaves the workspace at (1e+300, 1)",)),
+    ({"start_poses": [[1, 1, 0], [9, 1, 0], [2, 2, 0]]},
+     ("start pose 1 at (9.000, 1.000) is outside the workspace",)),
 ])
 def test_malformed_scenario_values(tmp_path: Path, capsys, change: dict, words: tuple) -> None:
     path = write_json(tmp_path / "sc.json", {**SCENARIO, **change})
@@ -133,6 +136,18 @@ def test_malformed_scenario_values(tmp_path: Path, capsys, change: dict, words: 
     yaml_path = tmp_path / "sc.yaml"
     yaml_path.write_text(path.read_text())  # JSON is YAML too
     plan_fails(yaml_path, tmp_path, capsys, *words)
+
+
+def test_negative_seed_is_a_usage_error(tmp_path: Path, capsys) -> None:
+    path = write_json(tmp_path / "sc.json", SCENARIO)
+    for argv in (["plan", str(path), "--out", str(tmp_path / "out"), "--seed", "-1"],
+                 ["generate", "--seed", "-1", "--out", str(tmp_path / "g.geojson")]):
+        with pytest.raises(SystemExit) as exc:  # argparse's own errors exit 2 directly
+            main(argv)
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and len(err.strip().splitlines()) == 1, err
+        assert "--seed" in err and "internal error" not in err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "g.geojson").exists()
 
 
 # ------------------------------------------------------------ images over the pixel limit

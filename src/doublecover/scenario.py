@@ -263,20 +263,26 @@ class Scenario:
             raise InvalidScenarioError("the workspace polygon is invalid or has zero area")
         if not self.cracks.polylines:
             raise InvalidScenarioError("the crack map is empty: there is nothing to service")
-        check_size(ws, self.cracks, self.robot)
+        check_site_size(ws, self.robot)
         tol = 1e-9 * max(1.0, math.sqrt(ws.area))
         grown = ws.buffer(tol)
         for i, pl in enumerate(self.cracks.polylines):
             inside = shapely.contains_xy(grown, pl[:, 0], pl[:, 1])
             if not inside.all():
-                x, y = pl[~inside][0]
-                raise InvalidScenarioError(f"crack {i} leaves the workspace at ({x:.3f}, {y:.3f})")
+                raise InvalidScenarioError(
+                    f"crack {i} leaves the workspace at {_fmt_xy(pl[~inside][0])}")
+        check_crack_length(self.cracks, self.robot)
         if self.start_poses is not None:
             sp = np.asarray(self.start_poses, dtype=float)
             if sp.shape != (self.team.n_robots, 3) or not np.all(np.isfinite(sp)):
                 raise InvalidScenarioError(
                     f"start_poses must be a finite ({self.team.n_robots}, 3) array, "
                     f"got shape {sp.shape}")
+            inside = shapely.contains_xy(grown, sp[:, 0], sp[:, 1])
+            if not inside.all():
+                k = int(np.argmin(inside))
+                raise InvalidScenarioError(
+                    f"start pose {k} at {_fmt_xy(sp[k, :2])} is outside the workspace")
             object.__setattr__(self, "start_poses", sp)
         if not math.isfinite(self.sweep_angle):
             raise InvalidScenarioError("sweep_angle must be finite")
@@ -341,8 +347,8 @@ class Scenario:
         )
 
 
-def check_size(workspace: Polygon, cracks: CrackNetwork, robot: RobotParams) -> None:
-    """Refuse sites and crack networks beyond :data:`MAX_SITE_FOOTPRINTS` / :data:`MAX_CRACK_RADII`.
+def check_site_size(workspace: Polygon, robot: RobotParams) -> None:
+    """Refuse a workspace of more than :data:`MAX_SITE_FOOTPRINTS` sensing footprints r^2.
 
     Raises
     ------
@@ -356,11 +362,28 @@ def check_size(workspace: Polygon, cracks: CrackNetwork, robot: RobotParams) -> 
             f"the workspace ({maxx - minx:.4g} m x {maxy - miny:.4g} m, {workspace.area:.4g} m^2) "
             f"is {footprints:.3g} sensing footprints r^2 (r = {robot.r} m), more than the limit "
             f"of {MAX_SITE_FOOTPRINTS:,}")
+
+
+def check_crack_length(cracks: CrackNetwork, robot: RobotParams) -> None:
+    """Refuse cracks longer in total than :data:`MAX_CRACK_RADII` filling radii a.
+
+    Raises
+    ------
+    InvalidScenarioError
+        Naming the length, the limit and the filling radius it is measured with.
+    """
     radii = cracks.length / robot.a
     if radii > MAX_CRACK_RADII:
         raise InvalidScenarioError(
             f"the cracks are {cracks.length:.4g} m long, {radii:.3g} filling radii "
             f"(a = {robot.a} m), more than the limit of {MAX_CRACK_RADII:,}")
+
+
+def _fmt_xy(p: np.ndarray) -> str:
+    """``(4.900, 1.200)``; far-off points in short exponent form."""
+    if np.all(np.abs(p) < 1e6):
+        return f"({p[0]:.3f}, {p[1]:.3f})"
+    return f"({p[0]:.4g}, {p[1]:.4g})"
 
 
 def _number(value: Any, what: str) -> float:
