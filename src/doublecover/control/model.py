@@ -25,7 +25,11 @@ from typing import Any
 
 import numpy as np
 
+from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import RobotParams
+
+#: The paper's robot: the defaults below are its values (one home: RobotParams).
+_PAPER_ROBOT = RobotParams()
 
 #: Body angles of the three wheels [rad].
 WHEEL_ANGLES = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
@@ -34,6 +38,8 @@ WHEEL_ANGLES = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
 @dataclass(frozen=True)
 class OmniRobotModel:
     """Kinematics of one crack-filling robot, built from :class:`RobotParams`.
+
+    The defaults are those of ``RobotParams()``, the paper's robot.
 
     Attributes
     ----------
@@ -58,18 +64,18 @@ class OmniRobotModel:
     True
     """
 
-    wheel_radius: float = 0.076
-    wheel_base: float = 0.21
-    max_wheel_speed: float = 2.0
-    D: float = 0.186
-    phi: float = math.radians(-60.0)
+    wheel_radius: float = _PAPER_ROBOT.wheel_radius
+    wheel_base: float = _PAPER_ROBOT.wheel_base
+    max_wheel_speed: float = _PAPER_ROBOT.max_wheel_speed
+    D: float = _PAPER_ROBOT.D
+    phi: float = _PAPER_ROBOT.phi
 
     def __post_init__(self) -> None:
         for name in ("wheel_radius", "wheel_base", "max_wheel_speed"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.D < 0:
-            raise ValueError(f"D must be non-negative, got {self.D}")
+                raise InvalidScenarioError(f"{name} must be positive, got {getattr(self, name)}")
+        if not self.D >= 0:
+            raise InvalidScenarioError(f"D must be non-negative, got {self.D}")
 
     @classmethod
     def from_params(cls, params: RobotParams) -> OmniRobotModel:
