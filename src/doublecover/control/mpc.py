@@ -40,6 +40,11 @@ from typing import Any
 import numpy as np
 
 from doublecover.control.model import OmniRobotModel
+from doublecover.errors import InvalidScenarioError
+
+#: Largest control step the nozzle controller is meant for [s], ten times the paper's
+#: 0.01 s; see :class:`MPCSettings`.
+MAX_DT = 0.1
 
 
 class MPCSolveWarning(UserWarning):
@@ -55,7 +60,16 @@ class MPCSettings:
     horizon : int
         Prediction horizon H [steps].
     dt : float
-        Step duration [s].
+        Step duration [s], ``0 < dt <= MAX_DT`` (0.1 s).  The MPC and the
+        simulator share the forward-Euler model, so a larger step does not
+        show up as a worse simulation, only as a model the real robot no
+        longer follows.  With the paper's robot at the wheel limit, a step
+        of 0.1 s moves the nozzle up to 2.5 cm; a robot holding its wheel
+        speeds for it ends up to 0.25 mm (5 % of ``epsilon``) from the Euler
+        prediction, and one holding the world twist exceeds the wheel limit
+        by up to 3 % before the next sample.  Both grow as ``dt**2`` and
+        ``dt`` (1 mm and 5.5 % at 0.2 s), and the path tracker's end-point
+        gain of 4 1/s needs ``dt < 0.25 s`` not to overshoot.
     q_nozzle : float
         Nozzle position weight Q_n [1/m^2 per step].
     q_heading : float
@@ -95,16 +109,23 @@ class MPCSettings:
 
     def __post_init__(self) -> None:
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
-            raise ValueError(f"horizon must be a positive integer, got {self.horizon!r}")
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"dt must be positive, got {self.dt}")
-        if not self.epsilon > 0:
-            raise ValueError(f"epsilon must be positive, got {self.epsilon}")
+            raise InvalidScenarioError(
+                f"the MPC horizon must be a whole number of steps >= 1, got {self.horizon!r}")
+        if not (math.isfinite(self.dt) and 0 < self.dt <= MAX_DT):
+            raise InvalidScenarioError(
+                f"dt must be in (0, {MAX_DT:g}] s for the nozzle controller, got {self.dt:g} s")
+        if not (math.isfinite(self.epsilon) and self.epsilon > 0):
+            raise InvalidScenarioError(f"epsilon must be positive, got {self.epsilon}")
         if not 0 <= self.delta < 1:
-            raise ValueError(f"delta must be in [0, 1), got {self.delta}")
+            raise InvalidScenarioError(f"delta must be in [0, 1), got {self.delta}")
         for name in ("q_nozzle", "q_heading", "r_translation", "r_rotation", "q_band"):
             if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
+                raise InvalidScenarioError(
+                    f"{name} must be non-negative, got {getattr(self, name)}")
+        if (isinstance(self.max_qp_iterations, bool) or not isinstance(self.max_qp_iterations, int)
+                or self.max_qp_iterations < 1):
+            raise InvalidScenarioError("max_qp_iterations must be a positive integer, "
+                                       f"got {self.max_qp_iterations!r}")
 
 
 @dataclass(frozen=True)
