@@ -3,7 +3,7 @@
 Measures, per robot, MPC steps per second and the real-time factor
 (simulated time / wall time) at dt = 0.01 s, H = 20, on a plan.json given on
 the command line or, without one, on the built-in three-robot hand-made plan
-(:func:`doublecover.control.simulate.example_plan` ``"team"``).  Writes
+(``example_plan("team")`` of ``tests/control_fixtures.py``).  Writes
 ``benchmarks/results/control-<date>.md`` with the machine description.
 
 Usage::
@@ -28,8 +28,11 @@ import numpy as np
 from doublecover.bench import machine_info
 from doublecover.control.model import OmniRobotModel
 from doublecover.control.mpc import AlignMPC, FollowMPC, MPCSettings, band_line
-from doublecover.control.simulate import example_plan, simulate_plan, write_simulation_outputs
+from doublecover.control.simulate import simulate_plan, write_simulation_outputs
 from doublecover.trajectory import Plan
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
 
 
 def machine() -> dict[str, str]:
@@ -82,6 +85,15 @@ def micro(settings: MPCSettings, n: int = 3000) -> dict[str, float]:
     return out
 
 
+def load_plan(path: str | None) -> tuple[Plan, str]:
+    """The plan to simulate and its label: ``path``, or the hand-made three-robot plan."""
+    if path:
+        return Plan.from_file(path), path
+    from control_fixtures import example_plan
+
+    return example_plan("team"), "built-in example_plan('team') (3 robots: straight, Y branch, arc)"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("plan", nargs="?", help="plan.json (default: built-in 3-robot plan)")
@@ -98,8 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     info = machine()
     t0 = time.perf_counter()
     mic = micro(settings)
-    plan = Plan.from_file(args.plan) if args.plan else example_plan("team")
-    label = args.plan or "built-in example_plan('team') (3 robots: straight, Y branch, arc)"
+    plan, label = load_plan(args.plan)
     cpu0 = time.process_time()
     res = simulate_plan(plan, dt=args.dt, horizon=args.horizon, settings=settings)
     cpu = time.process_time() - cpu0

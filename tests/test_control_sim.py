@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from control_fixtures import example_plan
 from doublecover.control.cluster import Polyline
 from doublecover.control.mpc import MPCSettings
 from doublecover.control.simulate import (
     FOLLOW,
     SimulationResult,
     SimulationWarning,
-    _filling_error,
-    example_plan,
+    filling_error,
     simulate_plan,
     write_simulation_outputs,
 )
@@ -36,7 +36,7 @@ def test_every_test_crack_is_filled_within_1cm(filled: SimulationResult) -> None
     for crack in filled.plan.scenario.cracks.polylines:
         pl = Polyline.from_points(crack)
         s = np.linspace(0, pl.length, max(20, int(pl.length / 0.002)))
-        err = _filling_error(pl.point(s), filled.robots)
+        err = filling_error(pl.point(s), filled.robots)
         assert np.mean(err <= 0.01) >= 0.95
     err = filled.tracking_errors()
     assert len(err) and np.mean(err < 0.01) >= 0.95
