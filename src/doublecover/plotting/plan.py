@@ -10,10 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from doublecover.plotting.palette import robot_color
 from doublecover.trajectory import Mode, Plan
-
-ROBOT_COLOURS = ("tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown",
-                 "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
 def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
@@ -41,7 +39,7 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
         artists += ax.plot(pl[:, 0], pl[:, 1], color="black", lw=2.6, solid_capstyle="round",
                            label="crack" if i == 0 else None, zorder=2)
     for i, path in enumerate(plan.robots):
-        colour = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+        colour = robot_color(i)
         artists += ax.plot([], [], "-", color=colour, lw=1.1, label=f"robot {i + 1}")
         for seg in path.segments:
             if seg.mode is Mode.SERVICE:

@@ -1,31 +1,28 @@
 """Pictures of a closed-loop simulation: a Fig. 7-style figure and a team animation.
 
-Functions take ``ax=None``, import matplotlib inside (Agg backend for files)
-and return artists; nothing here calls ``plt.show()``.
+Functions take ``ax=None`` (the current axes), import matplotlib inside and
+return artists; nothing here selects a backend or calls ``plt.show()``.  Robot
+colours come from :mod:`~doublecover.plotting.palette`, as in the plan pictures.
+Results are read through :mod:`doublecover.control.result`, never the
+simulator, so control and plotting do not import each other in a cycle.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from doublecover.control.simulate import SimulationResult
-
-#: One colour per robot (cycled).
-ROBOT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
+from doublecover.control.result import FILL_TOLERANCE, PHASES, SimulationResult
+from doublecover.plotting.palette import robot_color
 
 
 def _axes(ax: Any) -> Any:
     if ax is None:
-        import matplotlib
-
-        matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        _, ax = plt.subplots()
+        ax = plt.gca()
     return ax
 
 
@@ -36,13 +33,12 @@ def plot_trajectories(result: SimulationResult, ax: Any = None) -> list[Any]:
     ----------
     result : SimulationResult
     ax : matplotlib Axes, optional
+        Default: the current axes.
 
     Returns
     -------
     list of matplotlib artists
     """
-    from doublecover.control.simulate import FILL_TOLERANCE
-
     ax = _axes(ax)
     arts: list[Any] = []
     ws = result.plan.scenario.workspace
@@ -60,7 +56,7 @@ def plot_trajectories(result: SimulationResult, ax: Any = None) -> list[Any]:
             arts.append(ax.scatter(s[~filled, 0], s[~filled, 1], s=4, color="gold", zorder=3,
                                    label="not filled", linewidths=0))
     for i, tr in enumerate(result.robots):
-        c = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+        c = robot_color(i)
         p = tr.pose
         arts += ax.plot(p[:, 0], p[:, 1], ls="--", lw=0.9, color=c, label=f"robot {i} body",
                         zorder=2)
@@ -80,8 +76,6 @@ def plot_trajectories(result: SimulationResult, ax: Any = None) -> list[Any]:
 
 def plot_error_histogram(result: SimulationResult, ax: Any = None) -> list[Any]:
     """Histogram of the nozzle tracking error (nozzle open), with the 1 cm line [cm]."""
-    from doublecover.control.simulate import FILL_TOLERANCE
-
     ax = _axes(ax)
     err = result.tracking_errors() * 100.0
     arts: list[Any] = []
@@ -102,9 +96,6 @@ def plot_error_histogram(result: SimulationResult, ax: Any = None) -> list[Any]:
 
 def save_simulation_figure(result: SimulationResult, path: Path, *, dpi: int = 150) -> Path:
     """The Fig. 7-style picture: trajectories and filled crack, error histogram."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=(12, 6.2))
@@ -133,14 +124,9 @@ def animate_simulation(result: SimulationResult, path: Path, *, fps: int = 15,
     Bodies are drawn as footprint circles with a heading tick, the nozzle as a
     dot (red while open), the filled crack grows as the nozzle passes.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
     from matplotlib.patches import Circle
-
-    from doublecover.control.simulate import PHASES
 
     k_max = max((len(tr.u) for tr in result.robots), default=0)
     frames = np.unique(np.linspace(0, k_max, min(max_frames, k_max + 1)).astype(int))
@@ -156,7 +142,7 @@ def animate_simulation(result: SimulationResult, path: Path, *, fps: int = 15,
     radius = result.safety_distance / 2
     bodies, ticks, trails, nozzles, fills = [], [], [], [], []
     for i, _ in enumerate(result.robots):
-        c = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+        c = robot_color(i)
         circ = Circle((0, 0), radius, fc=c, ec="k", alpha=0.25)
         ax.add_patch(circ)
         bodies.append(circ)
@@ -185,7 +171,7 @@ def animate_simulation(result: SimulationResult, path: Path, *, fps: int = 15,
             q = tr.nozzle[kk]
             nozzles[i].set_data([q[0]], [q[1]])
             is_on = kk < len(tr.nozzle_on) and tr.nozzle_on[kk]
-            nozzles[i].set_color("red" if is_on else ROBOT_COLOURS[i % len(ROBOT_COLOURS)])
+            nozzles[i].set_color("red" if is_on else robot_color(i))
             ph = PHASES[tr.phase[kk]] if kk < len(tr.phase) else "done"
             labels.append(f"R{i}:{ph}")
         title.set_text(f"t = {k * result.dt:6.1f} s   " + "  ".join(labels))
