@@ -76,6 +76,14 @@ def test_plan_without_robots_is_a_one_line_error(plan_data: dict[str, Any], tmp_
     assert "no robots" in line
 
 
+def test_plan_whose_robots_have_no_path_is_a_one_line_error(
+        plan_data: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # It used to "simulate" to task time 0.0 s and filling coverage 1.0 beside an unserviced crack.
+    plan_data["robots"][0]["segments"] = []
+    line = simulate_cli(write_plan(tmp_path, plan_data), tmp_path, capsys)
+    assert "has a path" in line
+
+
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 @pytest.mark.parametrize("field", ["xy", "crack"])
 def test_non_finite_coordinates_are_a_one_line_error(plan_data: dict[str, Any], tmp_path: Path,

@@ -253,12 +253,15 @@ def _checked_max_time(max_time: object) -> float:
 def check_plan(plan: Plan) -> None:
     """Raise :class:`InvalidScenarioError` unless ``plan`` can be simulated.
 
-    It needs at least one robot, and every segment's path and crack interval
-    finite coordinates.
+    It needs at least one robot with a path (idle robots beside it are fine),
+    and every segment's path and crack interval finite coordinates.
     """
     n = len(plan.robots)
     if n == 0:
         raise InvalidScenarioError("the plan has no robots: nothing to simulate")
+    if not any(path.segments for path in plan.robots):
+        raise InvalidScenarioError(f"none of the plan's {n} robot(s) has a path: "
+                                   "nothing to simulate")
     for i, path in enumerate(plan.robots):
         for k, seg in enumerate(path.segments):
             for what, xy in (("path", seg.xy), ("crack interval", seg.crack)):
