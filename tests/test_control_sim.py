@@ -13,6 +13,7 @@ from control_fixtures import example_plan
 from doublecover.control.cluster import Polyline
 from doublecover.control.mpc import MPCSettings
 from doublecover.control.simulate import (
+    FILL_TOLERANCE,
     FOLLOW,
     SimulationResult,
     SimulationWarning,
@@ -22,6 +23,8 @@ from doublecover.control.simulate import (
 )
 
 TOL = 1e-6
+#: The README's claim (U80, HCMR: 99.9 %): at least 99 % of the crack length within 1 cm.
+FILLED = 0.99
 
 
 @pytest.fixture(scope="module", params=["straight", "arc", "branch"])
@@ -31,17 +34,17 @@ def filled(request: pytest.FixtureRequest) -> SimulationResult:
 
 def test_every_test_crack_is_filled_within_1cm(filled: SimulationResult) -> None:
     assert filled.completed and not filled.failures
-    assert filled.filling_coverage >= 0.95
-    # Each crack of the scenario on its own: >= 95 % of its length within 1 cm.
+    assert filled.filling_coverage >= FILLED
+    # Each crack of the scenario on its own: >= 99 % of its length within 1 cm.
     for crack in filled.plan.scenario.cracks.polylines:
         pl = Polyline.from_points(crack)
         s = np.linspace(0, pl.length, max(20, int(pl.length / 0.002)))
         err = filling_error(pl.point(s), filled.robots)
-        assert np.mean(err <= 0.01) >= 0.95
+        assert np.mean(err <= FILL_TOLERANCE) >= FILLED
     err = filled.tracking_errors()
-    assert len(err) and np.mean(err < 0.01) >= 0.95
+    assert len(err) and np.mean(err < FILL_TOLERANCE) >= FILLED
     m = filled.metrics()
-    assert m["tracking_error_p95_m"] < 0.01 and m["filling_coverage"] >= 0.95
+    assert m["tracking_error_p95_m"] < FILL_TOLERANCE and m["filling_coverage"] >= FILLED
 
 
 def test_wheel_and_band_constraints_hold_at_every_step(filled: SimulationResult) -> None:
@@ -116,6 +119,22 @@ def test_outputs_are_written(tmp_path: Path) -> None:
 def test_team_plan_three_robots() -> None:
     res = simulate_plan(example_plan("team"))
     assert res.completed and not res.failures
-    assert res.filling_coverage >= 0.95
+    assert res.filling_coverage >= FILLED
     assert res.min_separation >= res.safety_distance - 1e-9
     assert math.isfinite(res.metrics()["task_time_s"])
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+def test_readme_claim_on_u80_with_hcmr(crackmaps_dir: Path, tmp_path: Path) -> None:
+    # The README's Simulation section: U80, HCMR, 3 robots, filling within 1 cm 99.9 %.
+    from doublecover.cli import main
+    from doublecover.trajectory import Plan
+
+    u80 = crackmaps_dir / "uniform" / "myCrack5_80_1.png"
+    assert main(["plan", str(u80), "--robots", "3", "--planner", "hcmr",
+                 "--out", str(tmp_path)]) == 0
+    res = simulate_plan(Plan.from_file(tmp_path / "plan.json"))
+    assert res.success
+    assert res.filling_coverage >= FILLED
+    assert res.min_separation >= min(res.safety_distance, res.initial_separation) - 1e-9
