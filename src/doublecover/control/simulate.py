@@ -135,7 +135,7 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
     ------
     InvalidScenarioError
         Bad ``dt``, ``horizon``, ``safety_distance`` or ``max_time``; a plan
-        without robots or with a non-finite coordinate.
+        without a robot that has a path, or with a non-finite coordinate.
     """
     # MPCSettings checks the ranges: 0 < dt <= MAX_DT, horizon >= 1.
     settings = dataclasses.replace(settings or MPCSettings(), dt=_number("dt", dt),
