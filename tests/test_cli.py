@@ -163,8 +163,31 @@ def test_simulate_writes_metrics_and_picture(tmp_path: Path, capsys) -> None:
                            "--no-animation"], capsys)
     assert code == 0 and "filling coverage" in stdout
     m = json.loads((sim / "sim_metrics.json").read_text())
-    assert m["filling_coverage"] >= 0.95 and m["failed_solves"] == 0
+    assert m["filling_coverage"] >= 0.99 and m["failed_solves"] == 0
     assert (sim / "simulation.png").stat().st_size > 0
     # A second run into the same folder is refused, not overwritten.
     code, _, err = run(["simulate", str(plan_dir / "plan.json"), "--out", str(sim)], capsys)
     assert code != 0 and "--force" in err
+
+
+def test_plan_with_auto_sweep_angle(tmp_path) -> None:
+    """--sweep-angle auto plans at one of the candidate angles and says which."""
+    import math
+
+    from doublecover.pipeline import candidate_sweep_angles
+    from doublecover.scenario import Scenario
+
+    out = tmp_path / "auto"
+    sc = Scenario.default_demo(seed=1, n_robots=2)
+    scen = tmp_path / "scen.json"
+    scen.write_text(sc.to_json() if hasattr(sc, "to_json") else json.dumps(sc.to_dict()))
+    assert main(["plan", str(scen), "--planner", "g-mscc", "--sweep-angle", "auto",
+                 "--out", str(out)]) == 0
+    plan = json.loads((out / "plan.json").read_text())
+    tried = plan["info"]["sweep_angle_objectives_m"]
+    chosen = plan["info"]["sweep_angle_deg"]
+    assert len(tried) == len(candidate_sweep_angles(sc))
+    assert tried[f"{chosen:.1f}"] == min(tried.values())
+    assert math.isclose(math.degrees(plan["scenario"]["sweep_angle"]), chosen)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["sensor_coverage"] >= 0.999 and metrics["filling_coverage"] == 1.0

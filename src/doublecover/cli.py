@@ -68,6 +68,11 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _sweep_angle(text: str) -> float | str:
+    """``auto`` or an angle in degrees."""
+    return "auto" if text.strip().lower() == "auto" else _finite_float(text)
+
+
 def _out_files(out: Path, names: Sequence[str], force: bool) -> dict[str, Path]:
     """The output paths in ``out``, refusing to overwrite without ``force``.
 
@@ -208,13 +213,18 @@ def _summary(m: dict[str, Any]) -> str:
 # ----------------------------------------------------------------- commands
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from doublecover.pipeline import plan
+    from doublecover.pipeline import plan, plan_auto_angle
 
+    auto = args.sweep_angle == "auto"
     sc, timings = load_scenario(args.map, n_robots=args.robots, workspace=args.workspace,
                                 scale=args.scale, config=args.config,
-                                sweep_angle=args.sweep_angle)
+                                sweep_angle=None if auto else args.sweep_angle)
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
-    result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings)
+    if auto:
+        result = plan_auto_angle(sc, planner=args.planner, seed=args.seed,
+                                 extra_timings=timings)
+    else:
+        result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings)
     with _writing_into(Path(args.out)):
         write_plan_outputs(result, files)
     print(_summary(result.metrics))
@@ -348,8 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scale", type=_finite_float, metavar="M_PER_PX",
                     help="image scale [m/px] (default: fit the image to the workspace)")
     sp.add_argument("--config", help="YAML/JSON file with 'robot' and 'team' sections")
-    sp.add_argument("--sweep-angle", type=_finite_float, default=None, metavar="DEG",
-                    help="direction of the sweep lanes [deg] (default: 0, lanes along y)")
+    sp.add_argument("--sweep-angle", type=_sweep_angle, default=None, metavar="DEG|auto",
+                    help="direction of the sweep lanes [deg] (default: 0, lanes along y); "
+                         "'auto': the best of 0, 90 deg and the site's and cracks' principal "
+                         "directions, each ranked by a quick g-mscc plan")
     common_plan(sp, None)
     sp.set_defaults(func=cmd_plan)
 
@@ -396,6 +408,10 @@ def _default_planner() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    import matplotlib
+
+    # Pictures are written to files: the same output with or without a display.
+    matplotlib.use("Agg")
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "robots", None) is not None and args.robots < 1:
