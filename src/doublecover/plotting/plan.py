@@ -17,7 +17,7 @@ from doublecover.trajectory import Mode, Plan
 
 def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
               legend: bool = True) -> list[Any]:
-    """Draw ``plan`` on ``ax`` (a new figure's axes if None); return the artists.
+    """Draw ``plan`` on ``ax`` (the current axes if None); return the artists.
 
     Examples
     --------
@@ -31,7 +31,7 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
     import matplotlib.pyplot as plt
 
     if ax is None:
-        _, ax = plt.subplots(figsize=(7, 6.7))
+        ax = plt.gca()
     artists: list[Any] = []
     ws = plan.scenario.workspace
     x, y = ws.exterior.xy
@@ -76,13 +76,11 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
 
 
 def save_plan_figure(plan: Plan, path: str | Path, *, dpi: int = 130) -> Path:
-    """Render :func:`plot_plan` to a PNG file."""
-    import matplotlib
+    """Render :func:`plot_plan` to a PNG file (no pyplot state, any backend)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 6.7))
+    fig = Figure(figsize=(7, 6.7))
+    ax = fig.subplots()
     plot_plan(plan, ax)
     with warnings.catch_warnings():
         # With many robots the legend is taller than the figure and
@@ -92,6 +90,5 @@ def save_plan_figure(plan: Plan, path: str | Path, *, dpi: int = 130) -> Path:
                                 category=UserWarning)
         fig.tight_layout()
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     return Path(path)
 
