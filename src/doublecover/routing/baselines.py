@@ -188,12 +188,13 @@ def _region_path(region: Region, *, robot: RobotParams, alpha: float, paper: boo
                  ) -> tuple[list[Segment], float]:
     """SCC in one region: the Hierholzer tour, realised, opened at its best joint.
 
-    ``paper``: realised as traversed, no merged cells (the paper's setting).
+    ``paper``: realised as traversed, no merged cells, no polish (the paper's
+    setting); otherwise realised like every tour of the shared back end.
     """
     sim = region.graphs.sim
     chain = realise_tour(scc_tour(sim), sim, decomposition=region.decomposition,
                          crack_graph=region.crack_graph, workspace=region.polygon,
-                         merge_cells=not paper, as_traversed=paper)
+                         merge_cells=not paper, as_traversed=paper, polish=not paper)
     split = split_chain(chain, n_robots=1, robot=robot, alpha=alpha, workspace=region.polygon)
     return list(split.robots[0].segments), split.connection_length
 
