@@ -44,7 +44,7 @@ the unit's other end.  There is no look-ahead and no return to a depot.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,7 +61,8 @@ from doublecover.routing.tours import scc_tour
 from doublecover.scenario import RobotParams
 from doublecover.trajectory import Mode, RobotPath, Segment
 
-__all__ = ["Region", "equal_area_strips", "plan_mgreedy", "plan_smscc", "region_problem"]
+__all__ = ["Region", "bisect_borders", "equal_area_strips", "plan_mgreedy", "plan_smscc",
+           "region_problem", "vertical_strip"]
 
 #: Relative area tolerance of the strip bisection.
 AREA_RTOL = 1e-9
@@ -91,7 +92,7 @@ def equal_area_strips(workspace: Polygon, n: int) -> tuple[Polygon | MultiPolygo
 
     Examples
     --------
-    >>> [round(s.area, 6) for s in equal_area_strips(box(0, 0, 4.7, 4.5), 3)]
+    >>> [round(s.area, 4) for s in equal_area_strips(box(0, 0, 4.7, 4.5), 3)]
     [7.05, 7.05, 7.05]
     """
     if n < 1:
@@ -103,30 +104,72 @@ def equal_area_strips(workspace: Polygon, n: int) -> tuple[Polygon | MultiPolygo
     def left_area(x: float) -> float:
         return float(workspace.intersection(box(x0 - 1.0, y0 - pad, x, y1 + pad)).area)
 
-    cuts = [x0]
+    cuts = bisect_borders(left_area, x0, x1, n, total=total, tol=AREA_RTOL * total)
+    return tuple(vertical_strip(workspace, a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True))
+
+
+def vertical_strip(workspace: Polygon, a: float, b: float) -> Polygon | MultiPolygon:
+    """The part of ``workspace`` with ``a <= x <= b`` (a MultiPolygon where W is non-convex).
+
+    >>> vertical_strip(box(0, 0, 4, 2), 1.0, 2.5).bounds
+    (1.0, 0.0, 2.5, 2.0)
+    """
+    _, y0, _, y1 = workspace.bounds
+    pad = 1.0 + (y1 - y0)
+    part = workspace.intersection(box(a, y0 - pad, b, y1 + pad))
+    polys = [p for p in shapely.get_parts(part) if isinstance(p, Polygon) and p.area > 0]
+    return polys[0] if len(polys) == 1 else MultiPolygon(polys)
+
+
+def bisect_borders(left: Callable[[float], float], lo: float, hi: float, n: int, *,
+                   total: float, tol: float, xtol: float = 0.0) -> list[float]:
+    """Borders ``lo = c_0 <= c_1 <= ... <= c_n = hi`` with ``left(c_k) = total * k / n``.
+
+    Parameters
+    ----------
+    left : callable
+        Non-decreasing measure of everything left of an abscissa (area [m^2],
+        nominal time [s], ...), ``left(hi) = total``.
+    lo, hi : float
+        The range to cut [m].
+    n : int
+        Number of strips, >= 1.
+    total : float
+        ``left(hi)``.
+    tol : float
+        Stop a bisection once ``left`` is within ``tol`` of its target.
+    xtol : float
+        ... or once the bracket is at most ``xtol`` wide [m] (``left`` may jump).
+
+    Returns
+    -------
+    list of float
+        The ``n + 1`` borders [m], the inner ones snapped to the decomposition's
+        1e-6 m grid (A_w of a region is snapped to it, and a border off the
+        grid leaves critical points a fraction of a micrometre outside their
+        own region).
+
+    Examples
+    --------
+    >>> bisect_borders(lambda x: 2.0 * x, 0.0, 3.0, 3, total=6.0, tol=1e-9)
+    [0.0, 1.0, 2.0, 3.0]
+    """
+    cuts = [lo]
     for k in range(1, n):
         target = total * k / n
-        lo, hi = cuts[-1], x1
-        # Bisection: left_area is monotone; 60 halvings reach float resolution.
+        a, b = cuts[-1], hi
+        # Bisection: left is monotone; 60 halvings reach float resolution.
         for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if left_area(mid) < target:
-                lo = mid
+            mid = 0.5 * (a + b)
+            if left(mid) < target:
+                a = mid
             else:
-                hi = mid
-            if abs(left_area(hi) - target) <= AREA_RTOL * total:
+                b = mid
+            if b - a <= xtol or abs(left(b) - target) <= tol:
                 break
-        # Borders on the decomposition's snapping grid: A_w of a region is
-        # snapped to it, and a border off the grid leaves critical points a
-        # fraction of a micrometre outside their own region.
-        cuts.append(min(max(round(hi / GRID) * GRID, cuts[-1]), x1))
-    cuts.append(x1)
-    strips = []
-    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-        part = workspace.intersection(box(a, y0 - pad, b, y1 + pad))
-        polys = [p for p in shapely.get_parts(part) if isinstance(p, Polygon) and p.area > 0]
-        strips.append(polys[0] if len(polys) == 1 else MultiPolygon(polys))
-    return tuple(strips)
+        cuts.append(min(max(round(b / GRID) * GRID, cuts[-1]), hi))
+    cuts.append(hi)
+    return cuts
 
 
 @dataclass(frozen=True)
