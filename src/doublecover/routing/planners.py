@@ -7,7 +7,10 @@
   merging, each split, the best (tour, split) kept;
 - ``s-mscc``: S-mSCC, equal-area strips, SCC in each, one robot a strip;
 - ``mgreedy``: mGreedy, the least-busy robot takes the nearest unswept lane or
-  unserved crack edge.
+  unserved crack edge;
+- ``lawnmower``: the practitioner's baseline, N time-balanced vertical
+  strips, each mowed by boustrophedon lanes with its cracks serviced on the
+  way, ordered by 2-opt / or-opt (:mod:`doublecover.routing.lawnmower`).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ def plan_gmscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingRes
 def _registry() -> dict[str, Planner]:
     from doublecover.routing.baselines import plan_mgreedy, plan_smscc
     from doublecover.routing.hcmr import plan_hcmr
+    from doublecover.routing.lawnmower import plan_lawnmower
 
     return {
         "hcmr": plan_hcmr,
@@ -45,6 +49,7 @@ def _registry() -> dict[str, Planner]:
         "g-mscc": plan_gmscc,
         "s-mscc": plan_smscc,
         "mgreedy": plan_mgreedy,
+        "lawnmower": plan_lawnmower,
     }
 
 
