@@ -39,22 +39,27 @@ Algorithm
    those transits: the minimum number of crack trails, each serviced once.
 4. **Order** (:func:`order_pieces`).  Lane pieces and crack trails are work
    pieces drivable in either direction (a closed crack circuit may also be
-   entered at any of its vertices).  Two starts, the boustrophedon order of
-   the lanes followed by the trails, and a nearest-neighbour chain, are
+   entered at any of its vertices).  Several starts, the boustrophedon order
+   of the lanes followed by the trails and nearest-neighbour chains, are
    improved by 2-opt (reversing a run of pieces flips each one) and or-opt
    (moving a run of up to three pieces, either way round) on the total
-   connection length until neither finds a gain; the shorter is kept.
+   connection length until neither finds a gain (numba kernels); the
+   shorter is kept.
    Moves between lane pieces at most one lane spacing apart in x are the
    sweep's hops (explore mode); every other move is a transit connection,
    straight or along a free path.
-5. **Time balance** (:func:`plan_lawnmower`).  The strip borders are found
-   by bisection on a cumulative nominal time: first the additive estimate
-   ``area(A_w left of x) / (2 h_max v_e) + (service left of x) / v_s``,
-   then, after planning the strips, that estimate rescaled strip by strip to
-   the planned times (lanes and hops at v_e, service at v_s, connections at
-   v_e), and bisected again; a few rounds make the strips' real nominal
-   times equal to about a percent.  The plan with the least
-   ``sum L + alpha * max t_f`` seen is kept.
+5. **Time balance** (:func:`plan_lawnmower`).  Strip borders come from
+   bisection on nominal time, not area: first on the additive estimate
+   ``area(A_w left of x) / (2 h_max v_e) + (service left of x) / v_s``;
+   then on the planned times themselves (lanes and hops at v_e, service at
+   v_s, connections at v_e): the makespan ``tau`` is bisected, and for each
+   ``tau`` a greedy sweep puts every border, left to right, as far right as
+   the planned time of the strip it closes allows (regula falsi on planned
+   strip times; the exact feasibility test of a linear partition).  Last,
+   each border is tried at the nearest places where a strip's planned time
+   jumps (its band count changes, a crack edge changes owner) and moved
+   where ``sum L + alpha max t_f`` (the objective every planner's split
+   minimises) drops, provided the makespan grows by 3 % at most.
 6. **Starts.**  Without start poses each robot starts where its strip's
    route starts; with them, robots are matched to strips by
    :func:`~doublecover.routing.split.assign_starts` (as in every planner) and
@@ -64,12 +69,14 @@ Choices
 -------
 - Strips rather than a clustering: strips are what a practitioner lays out,
   their borders are lane-parallel, and one robot a strip cannot cross
-  another's lanes.  Each strip has its own band layout (width a whole number
-  of bands): the border then needs no coordination between neighbours.
-- Cracks interleave with lanes in the order (the optimiser decides), rather
-  than all lanes first and cracks after: that is never longer, and a real
-  operator would not drive back across the strip to service a crack the
-  mower passed.
+  another's lanes.  Each strip has its own band layout (``ceil(width / 2
+  h_max)`` equal bands), so a border needs no coordination between
+  neighbours; the last balancing step moves borders to where that rounding
+  wastes least.
+- Cracks interleave with lanes in the order (the local search decides),
+  rather than all lanes first and cracks after: a real operator would not
+  drive back across the strip to service a crack the mower passed, and the
+  lanes-then-cracks order is one of the starts the search improves on.
 - Coverage credit only for the robot's own service segments, not for its
   connections (their order is not known when the lanes are laid out) nor
   for the neighbours' footprints: each strip is covered by its own robot
@@ -110,10 +117,16 @@ from doublecover.trajectory import Mode, RobotPath, Segment
 __all__ = ["Piece", "StripPlan", "crack_trails", "order_pieces", "plan_lawnmower",
            "service_footprints", "strip_lanes"]
 
-#: Rounds of "plan the strips, rescale the time estimate, bisect again".
-BALANCE_ROUNDS = 6
-#: Stop balancing once the slowest strip is within this fraction of the fastest.
+#: Bisection steps on the makespan (each a greedy sweep of the borders).
+SWEEP_STEPS = 6
+#: ... stopped once the bracket is this fraction of the makespan.
 BALANCE_RTOL = 0.01
+#: Lower end of that bracket: the team's mean planned time less this fraction.
+SWEEP_SLACK = 0.05
+#: Fast (secant) steps per border in a sweep before plain bisection, and the
+#: border resolution [m].
+SWEEP_PROBES = 6
+SWEEP_XTOL = 0.01
 #: Service footprint the lanes are laid against, as a fraction of r: inside
 #: the metric's polygonal r-buffer (which loses ~1.2e-3 r) with a margin.
 NEED_FRACTION = 1.0 - 0.5 * R_MARGIN
@@ -127,10 +140,15 @@ COVER_RTOL = 1e-9
 MAX_PASSES = 200
 #: Longest run of pieces or-opt moves.
 OR_OPT_MAX = 3
+#: Pieces the nearest-neighbour starts of the order search begin from.
+NN_STARTS = 6
 #: Sweeps of the border refinement over the places where strip times jump.
 REFINE_SWEEPS = 2
 #: Steps of each kind tried on either side of a border.
 REFINE_STEPS = 1
+#: A refinement may lengthen the balanced makespan by this fraction at most:
+#: the strips stay time-balanced, the objective decides within that margin.
+REFINE_MAKESPAN_SLACK = 0.03
 
 
 # ----------------------------------------------------------------- pieces
@@ -395,11 +413,11 @@ def _tour_cost(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> float:
 
 
 @numba.njit(cache=True)
-def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, lo: int) -> bool:
+def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> bool:
     """For each i the best reversal of a run [i, j], applied in place; True if any."""
     n = len(order)
     improved = False
-    for i in range(lo, n):
+    for i in range(n):
         si = 2 * order[i] + orient[i]
         le = 2 * order[i - 1] + 1 - orient[i - 1] if i > 0 else -1
         best, best_j = -1e-9, -1
@@ -427,8 +445,7 @@ def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, lo: int) -> b
 
 
 @numba.njit(cache=True)
-def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, lo: int, max_run: int
-            ) -> bool:
+def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int) -> bool:
     """Move runs of 1..max_run pieces to their best slot, either way round, in place.
 
     A slot is named by the original index ``p`` of the piece it follows (-1:
@@ -439,7 +456,7 @@ def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, lo: int, max_r
     new_order = np.empty_like(order)
     new_orient = np.empty_like(orient)
     for length in range(1, min(max_run, n - 1) + 1):
-        for i in range(lo, n - length + 1):
+        for i in range(n - length + 1):
             last = i + length - 1
             s_first = 2 * order[i] + orient[i]
             e_last = 2 * order[last] + 1 - orient[last]
@@ -452,7 +469,7 @@ def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, lo: int, max_r
                 gain -= D[2 * order[i - 1] + 1 - orient[i - 1],
                           2 * order[last + 1] + orient[last + 1]]
             best, best_p, best_rev = -1e-9, -2, False
-            for p in range(lo - 1, n):
+            for p in range(-1, n):
                 if i - 1 <= p <= last:
                     continue
                 pe = 2 * order[p] + 1 - orient[p] if p >= 0 else -1
@@ -489,19 +506,19 @@ def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, lo: int, max_r
     return improved
 
 
-def _improve(D: np.ndarray, order: np.ndarray, orient: np.ndarray, lo: int
+def _improve(D: np.ndarray, order: np.ndarray, orient: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
     order, orient = order.astype(np.int64), orient.astype(np.int64)
     for _ in range(MAX_PASSES):
-        moved = _two_opt(D, order, orient, lo)
-        moved = _or_opt(D, order, orient, lo, OR_OPT_MAX) or moved
+        moved = _two_opt(D, order, orient)
+        moved = _or_opt(D, order, orient, OR_OPT_MAX) or moved
         if not moved:
             break
     return order, orient
 
 
 def _orient_greedily(D: np.ndarray, order: np.ndarray) -> np.ndarray:
-    orient = np.zeros(len(order), dtype=int)
+    orient = np.zeros(len(order), dtype=np.int64)
     for t in range(1, len(order)):
         prev_end = 2 * order[t - 1] + 1 - orient[t - 1]
         p = order[t]
@@ -509,24 +526,36 @@ def _orient_greedily(D: np.ndarray, order: np.ndarray) -> np.ndarray:
     return orient
 
 
-def _nearest_neighbour(D: np.ndarray, n: int, first: int) -> tuple[np.ndarray, np.ndarray]:
-    order, orient = [first], [0]
-    left = np.ones(n, dtype=bool)
-    left[first] = False
-    while left.any():
-        here = 2 * order[-1] + 1 - orient[-1]
-        cand = np.flatnonzero(left)
-        d = np.minimum(D[here, 2 * cand], D[here, 2 * cand + 1])
-        p = int(cand[int(np.argmin(d))])
-        order.append(p)
-        orient.append(int(D[here, 2 * p + 1] < D[here, 2 * p]))
-        left[p] = False
-    return np.array(order), np.array(orient)
+@numba.njit(cache=True)
+def _nearest_neighbour(D: np.ndarray, first: int, flip: int) -> tuple[np.ndarray, np.ndarray]:
+    """The chain that always drives to the nearest free piece end, from ``first``."""
+    n = D.shape[0] // 2
+    order = np.empty(n, dtype=np.int64)
+    orient = np.empty(n, dtype=np.int64)
+    free = np.ones(n, dtype=np.bool_)
+    order[0], orient[0] = first, flip
+    free[first] = False
+    for t in range(1, n):
+        here = 2 * order[t - 1] + 1 - orient[t - 1]
+        best, bp, bo = np.inf, -1, 0
+        for p in range(n):
+            if not free[p]:
+                continue
+            for o in range(2):
+                d = D[here, 2 * p + o]
+                if d < best:
+                    best, bp, bo = d, p, o
+        order[t], orient[t] = bp, bo
+        free[bp] = False
+    return order, orient
 
 
-def order_pieces(pieces: Sequence[Piece], D: np.ndarray, *, fixed_first: bool = False
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def order_pieces(pieces: Sequence[Piece], D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Order and direction of the pieces minimising the total connection length.
+
+    Starts: the given order (each piece turned to the nearer end) and the
+    nearest-neighbour chains from up to :data:`NN_STARTS` pieces, either way
+    round; each is improved by 2-opt and or-opt, and the shortest is kept.
 
     Parameters
     ----------
@@ -536,8 +565,6 @@ def order_pieces(pieces: Sequence[Piece], D: np.ndarray, *, fixed_first: bool = 
         ``D[p, q]`` is the length of the move from endpoint ``p`` to endpoint
         ``q``; piece ``i`` starts at endpoint ``2 i`` and ends at ``2 i + 1``
         when driven forward.
-    fixed_first : bool
-        Keep piece 0 first and forward (a start position).
 
     Returns
     -------
@@ -556,16 +583,14 @@ def order_pieces(pieces: Sequence[Piece], D: np.ndarray, *, fixed_first: bool = 
     """
     n = len(pieces)
     if n <= 1:
-        return np.arange(n), np.zeros(n, dtype=int)
-    lo = 1 if fixed_first else 0
-    base = np.arange(n)
+        return np.arange(n), np.zeros(n, dtype=np.int64)
+    base = np.arange(n, dtype=np.int64)
     starts = [(base, _orient_greedily(D, base))]
-    starts.append(_nearest_neighbour(D, n, 0))
+    firsts = np.unique(np.linspace(0, n - 1, min(n, NN_STARTS)).round().astype(np.int64))
+    starts += [_nearest_neighbour(D, int(f), o) for f in firsts for o in (0, 1)]
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     for order, orient in starts:
-        if fixed_first:
-            orient[0] = 0
-        order, orient = _improve(D, order, orient, lo)
+        order, orient = _improve(D, order, orient)
         cost = _tour_cost(D, order, orient)
         if best is None or cost < best[0] - 1e-12:
             best = (cost, order, orient)
@@ -762,23 +787,25 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
     moves = _Moves(ws)
     sensed, reach = service_footprints([cg.nodes[[e.u, e.v]] for e in cg.edges], robot.r)
     memo: dict[tuple[float, float, tuple[int, ...]], StripPlan] = {}
-    trail_memo: dict[tuple[int, ...], list[Piece]] = {}
+    # What depends only on the strip's crack edges: trails and service footprints.
+    by_edges: dict[tuple[int, ...], tuple[list[Piece], shapely.Geometry, shapely.Geometry]] = {}
+
+    def plan_one(a: float, b: float) -> StripPlan:
+        """The strip [a, b] with the crack edges whose midpoint it holds."""
+        owned = (mids >= a) & ((mids < b) | (b >= x_hi))
+        edges = tuple(int(k) for k in np.flatnonzero(owned))
+        key = (a, b, edges)
+        if key not in memo:
+            if edges not in by_edges:
+                idx = list(edges)
+                by_edges[edges] = (crack_trails(problem, edges), shapely.union_all(sensed[idx]),
+                                   shapely.union_all(reach[idx]))
+            trails, near, far = by_edges[edges]
+            memo[key] = _plan_strip(problem, a, b, trails, (near, far), moves)
+        return memo[key]
 
     def plan_strips(borders: Sequence[float]) -> list[StripPlan]:
-        owner = _edge_owner(mids, borders)
-        out = []
-        for j in range(n):
-            edges = tuple(int(k) for k in np.flatnonzero(owner == j))
-            key = (borders[j], borders[j + 1], edges)
-            if key not in memo:
-                if edges not in trail_memo:
-                    trail_memo[edges] = crack_trails(problem, edges)
-                idx = list(edges)
-                union = (shapely.union_all(sensed[idx]), shapely.union_all(reach[idx]))
-                memo[key] = _plan_strip(problem, borders[j], borders[j + 1], trail_memo[edges],
-                                        union, moves)
-            out.append(memo[key])
-        return out
+        return [plan_one(a, b) for a, b in zip(borders[:-1], borders[1:], strict=True)]
 
     def objective(strips: list[StripPlan]) -> float:
         return (sum(s.length for s in strips)
@@ -787,20 +814,11 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
     total_est = estimate(x_hi + 1.0)
     borders = bisect_borders(estimate, x_lo, x_hi, n, total=total_est,
                              tol=1e-6 * max(total_est, 1e-9), xtol=GRID)
-    best: tuple[float, list[float]] | None = None
-    rounds = 0
-    while rounds < BALANCE_ROUNDS:
-        rounds += 1
-        strips = plan_strips(borders)
-        times = [s.duration for s in strips]
-        if best is None or objective(strips) < best[0] - 1e-9:
-            best = (objective(strips), borders)
-        if n == 1 or max(times) <= (1.0 + BALANCE_RTOL) * min(times):
-            break
-        borders = _rebalanced(estimate, borders, times, total=sum(times))
-    assert best is not None
-    borders = _refined(best[1], plan_strips, objective, mids=mids, lane_width=2.0 * h_max,
-                       rebalance=lambda b, t: _rebalanced(estimate, b, t, total=sum(t)))
+    sweeps = 0
+    if n > 1:
+        borders, sweeps = _least_makespan(borders, plan_one, plan_strips, objective, estimate,
+                                          lane_width=2.0 * h_max)
+        borders = _refined(borders, plan_strips, objective, mids=mids, lane_width=2.0 * h_max)
     strips = plan_strips(borders)
     paths = [list(s.segments) for s in strips]
     starts = problem.start_positions()
@@ -815,17 +833,97 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
               "strip_borders_m": [float(b) for b in borders],
               "strip_times_s": [float(t) for t in times],
               "strip_time_ratio": float(max(busy) / min(busy)) if busy else 1.0,
-              "balance_rounds": rounds,
+              "balance_sweeps": sweeps,
+              "strip_plans": len(memo),
               "objective_m": float(objective(strips)),
               "n_lanes": int(sum(s.n_lanes for s in strips)),
               "n_crack_trails": int(sum(s.n_trails for s in strips)),
               "n_crack_edges": len(cg.edges)})
 
 
+def _least_makespan(borders: list[float], plan_one: Callable[[float, float], StripPlan],
+                    plan_strips: Callable[[Sequence[float]], list[StripPlan]],
+                    objective: Callable[[list[StripPlan]], float],
+                    estimate: Callable[[float], float], *, lane_width: float
+                    ) -> tuple[list[float], int]:
+    """Borders of the least makespan: bisection on it, each tried by a greedy sweep.
+
+    For a makespan ``tau`` the sweep puts every border, left to right, as far
+    right as the planned time of the strip it closes allows (the exact
+    feasibility test of a linear partition when a strip's time grows with its
+    width); ``tau`` is bisected between the team's mean time and the
+    makespan of ``borders``.  Each border is found by secant steps on the
+    planned time (slope from ``estimate``), then bisection.  Returns the
+    borders with the least ``sum L + alpha max t_f`` seen and the number of
+    sweeps.
+    """
+    x_lo, x_hi = borders[0], borders[-1]
+    n = len(borders) - 1
+    strips = plan_strips(borders)
+    times = [s.duration for s in strips]
+    best = (objective(strips), list(borders))
+    span = estimate(x_hi + 1.0) - estimate(x_lo)
+    rate = sum(times) / span if span > 0 else 1.0  # planned seconds per estimated second
+
+    def reach(a: float, tau: float) -> float:
+        """The largest x with the strip [a, x] planned within tau (to SWEEP_XTOL)."""
+        ea = estimate(a)
+        x = bisect_borders(lambda y: rate * (estimate(y) - ea), a, x_hi, 2,
+                           total=2.0 * tau, tol=1e-3, xtol=GRID)[1]
+        # Bracket T(a, ok) <= tau < T(a, bad), with the planned times at its ends.
+        ok, t_ok, bad, t_bad = a, 0.0, x_hi + SWEEP_XTOL, math.inf
+        sides: list[bool] = []
+        for probe in range(SWEEP_PROBES + MAX_BISECT):
+            x = math.floor(min(max(x, ok), x_hi) / GRID) * GRID
+            t = plan_one(a, x).duration
+            sides.append(t <= tau)
+            if t <= tau:
+                ok, t_ok = x, t
+            else:
+                bad, t_bad = x, t
+            if bad - ok <= SWEEP_XTOL or ok >= x_hi:
+                break
+            if probe >= SWEEP_PROBES or sides[-2:] in ([True, True], [False, False]) and (
+                    math.isfinite(t_bad) and len(sides) > 2):
+                # Plain bisection once the fast steps stall on one side.
+                nxt = 0.5 * (ok + bad)
+            elif math.isfinite(t_bad):
+                # Regula falsi between the planned times at the bracket's ends.
+                nxt = ok + (tau - t_ok) * (bad - ok) / (t_bad - t_ok)
+            else:
+                # Newton step with the estimate's slope over a lane spacing
+                # (a narrower window sees the jump of a single crack edge).
+                h = lane_width
+                e0, e1 = estimate(max(x - h, a)), estimate(min(x + h, x_hi))
+                slope = rate * (e1 - e0) / (min(x + h, x_hi) - max(x - h, a))
+                nxt = x + (tau - t) / slope if slope > 0 else 0.5 * (ok + bad)
+            x = min(max(nxt, ok + 0.5 * SWEEP_XTOL), bad - 0.5 * SWEEP_XTOL)
+        return min(ok, x_hi)
+
+    lo, hi = sum(times) / n * (1.0 - SWEEP_SLACK), max(times)
+    sweeps = 0
+    while sweeps < SWEEP_STEPS and hi - lo > BALANCE_RTOL * hi:
+        sweeps += 1
+        tau = 0.5 * (lo + hi)
+        trial = [x_lo]
+        for _ in range(n - 1):
+            trial.append(reach(trial[-1], tau))
+        trial.append(x_hi)
+        strips = plan_strips(trial)
+        worst = max(s.duration for s in strips)
+        if worst <= tau:
+            hi = worst
+            obj = objective(strips)
+            if obj < best[0] - 1e-9:
+                best = (obj, trial)
+        else:
+            lo = tau
+    return best[1], sweeps
+
+
 def _refined(borders: list[float], plan_strips: Callable[[Sequence[float]], list[StripPlan]],
              objective: Callable[[list[StripPlan]], float], *, mids: np.ndarray,
-             lane_width: float,
-             rebalance: Callable[[list[float], list[float]], list[float]]) -> list[float]:
+             lane_width: float) -> list[float]:
     """Coordinate descent of each border over the places where a strip's time jumps.
 
     The planned time is a step function of a border: a strip gains a band
@@ -833,17 +931,19 @@ def _refined(borders: list[float], plan_strips: Callable[[Sequence[float]], list
     changes hands when the border passes its midpoint.  The bisection lands
     anywhere on a step; each border is tried at the nearest steps on either
     side (both neighbouring strips' band counts, the nearest crack midpoints)
-    and where ``rebalance`` of the current times puts it, and moved where
-    ``sum L + alpha max t_f`` is least.
+    and moved where ``sum L + alpha max t_f`` is least, as long as the
+    makespan stays within :data:`REFINE_MAKESPAN_SLACK` of the balanced one.
     """
     borders = list(borders)
     n = len(borders) - 1
-    current = objective(plan_strips(borders))
+    strips = plan_strips(borders)
+    current = objective(strips)
+    cap = (1.0 + REFINE_MAKESPAN_SLACK) * max(s.duration for s in strips)
     for _ in range(REFINE_SWEEPS):
         moved = False
         for k in range(1, n):
             a, x, c = borders[k - 1], borders[k], borders[k + 1]
-            cands = {rebalance(borders, [s.duration for s in plan_strips(borders)])[k]}
+            cands = set()
             m = (x - a) / lane_width
             for q in range(math.floor(m) - REFINE_STEPS + 1, math.ceil(m) + REFINE_STEPS):
                 cands.add(math.floor((a + q * lane_width * (1.0 - 1e-9)) / GRID) * GRID)
@@ -858,26 +958,10 @@ def _refined(borders: list[float], plan_strips: Callable[[Sequence[float]], list
                 if not a < y < c or y == x:
                     continue
                 trial = borders[:k] + [y] + borders[k + 1:]
-                obj = objective(plan_strips(trial))
-                if obj < current - 1e-9:
+                strips = plan_strips(trial)
+                obj = objective(strips)
+                if obj < current - 1e-9 and max(s.duration for s in strips) <= cap:
                     borders, current, moved = trial, obj, True
         if not moved:
             break
     return borders
-
-
-def _rebalanced(estimate: Callable[[float], float], borders: list[float], times: list[float],
-                *, total: float) -> list[float]:
-    """New borders: the estimate rescaled in each strip to its planned time, bisected."""
-    est = [estimate(b) for b in borders]
-    scale = [t / (b - a) if b - a > 0 else 1.0
-             for t, a, b in zip(times, est[:-1], est[1:], strict=True)]
-    before = np.concatenate([[0.0], np.cumsum(times)])
-
-    def corrected(x: float) -> float:
-        j = min(max(int(np.searchsorted(borders, x, side="right")) - 1, 0), len(times) - 1)
-        return float(before[j] + scale[j] * (estimate(x) - est[j]))
-
-    lo, hi = borders[0], borders[-1]
-    return bisect_borders(corrected, lo, hi, len(times), total=total, tol=1e-6 * total,
-                          xtol=GRID)
