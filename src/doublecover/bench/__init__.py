@@ -66,8 +66,8 @@ def bench_planning(map_path: str | Path, *, n_robots: int = 3, planner: str = "g
 def _sweep_flags(sp: Any) -> None:
     sp.add_argument("--out", required=True, help="output folder")
     sp.add_argument("--planners", nargs="+", default=None, metavar="NAME",
-                    help="planners to run (default: the paper's four that are available: "
-                         "hcmr, g-mscc, s-mscc, mgreedy)")
+                    help="planners to run (default: the paper's four that are available, "
+                         "hcmr, g-mscc, s-mscc, mgreedy, and the practitioner's lawnmower)")
     sp.add_argument("--seed", type=int, default=0, help="planner seed (default: 0)")
     sp.add_argument("--jobs", "-j", type=int, default=None,
                     help="local worker processes (default: all cores; 1 = in this process)")

@@ -36,4 +36,4 @@ PAPER_TIME_REDUCTION = 0.169
 
 #: Display names.
 PLANNER_NAMES = {"hcmr": "HCMR", "g-mscc": "G-mSCC", "s-mscc": "S-mSCC", "mgreedy": "mGreedy",
-                 "scc": "SCC"}
+                 "scc": "SCC", "lawnmower": "lawnmower (practitioner)"}

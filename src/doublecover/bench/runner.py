@@ -60,7 +60,9 @@ TIMING_COLUMNS = (["planning_time_s"] + [f"time_{s}_s" for s in STAGES]
                   + ["time_other_s", "peak_mem_mb", "wall_s"])
 COLUMNS = KEY_COLUMNS + METRIC_COLUMNS + TIMING_COLUMNS
 
-PAPER_PLANNERS = ("hcmr", "g-mscc", "s-mscc", "mgreedy")
+#: The default planner set: the paper's four and the practitioner's lawnmower,
+#: the baseline every planner must beat (DESIGN stage 10).
+PAPER_PLANNERS = ("hcmr", "g-mscc", "s-mscc", "mgreedy", "lawnmower")
 
 
 # ----------------------------------------------------------------- planners
@@ -97,7 +99,10 @@ def _registered(name: str) -> bool:
 
 
 def paper_planners() -> list[str]:
-    """The paper's four planners that are available (HCMR only once it is registered)."""
+    """The default planners that are available: the paper's four and the lawnmower.
+
+    HCMR only once it is registered.
+    """
     avail = bench_planners()
     return [p for p in PAPER_PLANNERS if p in avail and (p != "hcmr" or _registered(p))]
 

@@ -13,7 +13,7 @@ from typing import Any
 from doublecover.trajectory import Plan
 
 PLANNER_COLOURS = {"hcmr": "tab:red", "g-mscc": "tab:blue", "s-mscc": "tab:green",
-                   "mgreedy": "tab:orange", "scc": "tab:gray"}
+                   "mgreedy": "tab:orange", "scc": "tab:gray", "lawnmower": "tab:purple"}
 
 
 def _names() -> dict[str, str]:
