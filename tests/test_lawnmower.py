@@ -107,6 +107,7 @@ def check_lawnmower(p: Plan, prep, *, own_strips: bool = True) -> None:
                 continue
             seen = _geometry(r.xy()).buffer(sc.robot.r, quad_segs=16)
             assert strip.difference(seen).area <= 1e-6 * strip.area
+        assert all(u <= 1e-6 * sc.workspace.area for u in info["strip_uncovered_m2"])
 
 
 def _plan(sc: Scenario, seed: int = 0) -> tuple[Plan, object]:

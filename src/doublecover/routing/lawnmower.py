@@ -821,6 +821,7 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
         borders = _refined(borders, plan_strips, objective, mids=mids, lane_width=2.0 * h_max)
     strips = plan_strips(borders)
     paths = [list(s.segments) for s in strips]
+    uncovered = [_uncovered(vertical_strip(ws, s.x0, s.x1), s.segments, robot.r) for s in strips]
     starts = problem.start_positions()
     if starts is not None:
         paths = assign_starts(paths, starts, ws)
@@ -833,12 +834,24 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
               "strip_borders_m": [float(b) for b in borders],
               "strip_times_s": [float(t) for t in times],
               "strip_time_ratio": float(max(busy) / min(busy)) if busy else 1.0,
+              "strip_uncovered_m2": uncovered,
               "balance_sweeps": sweeps,
               "strip_plans": len(memo),
               "objective_m": float(objective(strips)),
               "n_lanes": int(sum(s.n_lanes for s in strips)),
               "n_crack_trails": int(sum(s.n_trails for s in strips)),
               "n_crack_edges": len(cg.edges)})
+
+
+def _uncovered(strip: shapely.Geometry, segments: Sequence[Segment], r: float) -> float:
+    """Area of the strip its own robot's r-footprint misses [m^2] (the exact check)."""
+    if strip.is_empty:
+        return 0.0
+    if not segments:
+        return float(strip.area)
+    xy = np.vstack([segments[0].xy] + [s.xy[1:] for s in segments[1:]])
+    path = LineString(xy) if len(np.unique(xy, axis=0)) > 1 else Point(xy[0])
+    return float(strip.difference(path.buffer(r, quad_segs=QUAD_SEGS)).area)
 
 
 def _least_makespan(borders: list[float], plan_one: Callable[[float, float], StripPlan],
