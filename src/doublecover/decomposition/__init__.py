@@ -26,6 +26,7 @@ from shapely.geometry import Polygon
 from doublecover.decomposition.cells import boustrophedon_cells, reeb_vertices
 from doublecover.decomposition.lanes import (
     H_MAX_FRACTION,
+    MAX_BISECT,
     R_MARGIN,
     cell_lanes,
     clip_lanes,
@@ -51,6 +52,7 @@ from doublecover.geometry import QUAD_SEGS
 __all__ = [
     "GRID",
     "H_MAX_FRACTION",
+    "MAX_BISECT",
     "PER_CELL",
     "QUAD_SEGS",
     "R_MARGIN",
