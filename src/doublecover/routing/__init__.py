@@ -130,6 +130,7 @@ def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
                          as_traversed=paper and not regulated,
                          polish=problem.conditions.polish and not paper)
     split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
+                        polish=problem.conditions.polish and not paper,
                         start_positions=problem.start_positions(), workspace=sc.workspace)
     return Allocation(tuple(tour), chain, split)
 

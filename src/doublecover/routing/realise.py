@@ -35,6 +35,7 @@ from doublecover.decomposition import (
     sweeps,
 )
 from doublecover.graphs import CELL, CRACK, TRANSIT, free_path
+from doublecover.routing.polish import or_opt_items, polish_works
 from doublecover.scenario import RobotParams
 from doublecover.trajectory import Mode, Segment
 
@@ -191,15 +192,15 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
     singles = [[e] for e in entries]
     plain = _realise_groups(singles, transit_at, sim, decomposition, crack_graph, workspace,
                             cache, as_traversed, polish)
-    if not merge_cells:
-        return plain
-    runs = _cell_runs(entries, decomposition, cache)
-    if len(runs) == len(singles):
-        return plain
-    merged = _realise_groups(runs, transit_at, sim, decomposition, crack_graph, workspace,
-                             cache, as_traversed, polish)
-    # Merging constrains the variants of a run; keep it only where it pays.
-    return merged if merged.length < plain.length - 1e-9 else plain
+    best = plain
+    runs = _cell_runs(entries, decomposition, cache) if merge_cells else singles
+    if len(runs) < len(singles):
+        merged = _realise_groups(runs, transit_at, sim, decomposition, crack_graph, workspace,
+                                 cache, as_traversed, polish)
+        # Merging constrains the variants of a run; keep it only where it pays.
+        if merged.length < plain.length - 1e-9:
+            best = merged
+    return polish_works(best, workspace) if polish else best
 
 
 def _realise_groups(groups: list[list[tuple[int, tuple[int, int], dict]]], transit_at: list[int],
@@ -232,7 +233,7 @@ def _realise_groups(groups: list[list[tuple[int, tuple[int, int], dict]]], trans
         transit_after[i] = True
     choice = _best_variants(items)
     if polish and len(items) > 3:
-        order = _or_opt(items, choice)
+        order = or_opt_items(items, choice)
         if order != list(range(len(items))):
             succ = {k: order[(i + 1) % len(order)] for i, k in enumerate(order)}
             # A transit joint stays one only where its two items are still neighbours.
@@ -258,94 +259,6 @@ def _realise_groups(groups: list[list[tuple[int, tuple[int, int], dict]]], trans
         joints.append(Segment(Mode.TRANSIT, path))
         kinds.append(kind)
     return Chain(tuple(works), tuple(joints), tuple(kinds))
-
-
-#: Passes of the or-opt polish over the items of a realised tour.
-OR_OPT_PASSES = 6
-
-
-def _or_opt(items: list[list[_Variant]], choice: list[int]) -> list[int]:
-    """A cyclic order of the items that shortens the chain: or-opt moves of one item.
-
-    Each move takes one item out (joining its neighbours directly) and puts
-    it between two others in its best variant there, when that shortens the
-    closed chain; passes repeat until no move helps.  The variants are then
-    chosen again exactly for the new order by the caller.
-    """
-    m = len(items)
-    order = list(range(m))
-    var = list(choice)
-    starts = [np.array([v.start for v in it]) for it in items]
-    ends = [np.array([v.end for v in it]) for it in items]
-    inner = [np.array([v.inner for v in it]) for it in items]
-    for _ in range(OR_OPT_PASSES):
-        improved = False
-        for k in list(order):
-            pos = order.index(k)
-            prev, nxt = order[pos - 1], order[(pos + 1) % m]
-            pe, ns = ends[prev][var[prev]], starts[nxt][var[nxt]]
-            gain = (np.linalg.norm(pe - starts[k][var[k]]) + inner[k][var[k]]
-                    + np.linalg.norm(ends[k][var[k]] - ns) - np.linalg.norm(pe - ns))
-            rest = order[:pos] + order[pos + 1:]
-            a_end = np.array([ends[i][var[i]] for i in rest])
-            b_start = np.array([starts[j][var[j]] for j in rest[1:] + rest[:1]])
-            # cost[g, v]: insert k in variant v into the gap after rest[g].
-            cost = (np.linalg.norm(a_end[:, None, :] - starts[k][None, :, :], axis=2)
-                    + inner[k][None, :]
-                    + np.linalg.norm(ends[k][None, :, :] - b_start[:, None, :], axis=2)
-                    - np.linalg.norm(a_end - b_start, axis=1)[:, None])
-            g, v = np.unravel_index(int(np.argmin(cost)), cost.shape)
-            if cost[g, v] < gain - 1e-9:
-                order = rest[:g + 1] + [k] + rest[g + 1:]
-                var[k] = int(v)
-                improved = True
-        order, var, flipped = _two_opt(order, var, items, starts, ends)
-        improved = improved or flipped
-        if not improved:
-            break
-    # Rotate so that the first item stays first: the chain's start is unchanged.
-    i0 = order.index(0)
-    return order[i0:] + order[:i0]
-
-
-def _reverse_variant(cands: list[_Variant], v: int) -> int:
-    """The variant driving variant ``v``'s geometry backwards (``v`` itself if none)."""
-    for j, c in enumerate(cands):
-        if np.array_equal(c.start, cands[v].end) and np.array_equal(c.end, cands[v].start):
-            return j
-    return v
-
-
-def _two_opt(order: list[int], var: list[int], items: list[list[_Variant]],
-             starts: list[np.ndarray], ends: list[np.ndarray], max_moves: int = 200
-             ) -> tuple[list[int], list[int], bool]:
-    """2-opt on the cyclic item order: reverse a stretch (each item driven backwards)."""
-    m = len(order)
-    moved = False
-    for _ in range(max_moves):
-        s = np.array([starts[k][var[k]] for k in order])
-        e = np.array([ends[k][var[k]] for k in order])
-        # delta[i, j]: reverse positions i+1 .. j (i < j < m - 1 keeps position 0 fixed).
-        dist_e_e = np.linalg.norm(e[:, None, :] - e[None, :, :], axis=2)
-        s_next = np.roll(s, -1, axis=0)
-        dist_s_s = np.linalg.norm(s_next[:, None, :] - s_next[None, :, :], axis=2)
-        old = np.linalg.norm(e - s_next, axis=1)
-        delta = dist_e_e + dist_s_s - old[:, None] - old[None, :]
-        iu = np.triu_indices(m, k=1)
-        valid = iu[1] < m - 1
-        if not valid.any():
-            break
-        cand = delta[iu][valid]
-        best = int(np.argmin(cand))
-        if cand[best] >= -1e-9:
-            break
-        i, j = int(iu[0][valid][best]), int(iu[1][valid][best])
-        stretch = order[i + 1:j + 1][::-1]
-        for k in stretch:
-            var[k] = _reverse_variant(items[k], var[k])
-        order = order[:i + 1] + stretch + order[j + 1:]
-        moved = True
-    return order, var, moved
 
 
 def _as_traversed(cands: list[_Variant], uv: tuple[int, int], data: dict,

@@ -49,6 +49,7 @@ class Split:
 
 
 def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float,
+                polish: bool = False,
                 start_positions: np.ndarray | None = None,
                 workspace: Polygon | None = None) -> Split:
     """Cut ``chain`` into ``n_robots`` time-balanced paths.
@@ -63,6 +64,9 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
         Speeds.
     alpha : float
         Weight of the makespan [m/s].
+    polish : bool
+        Reorder each robot's open sub-path by 2-opt after the cut where that
+        shortens it (not when start positions are given).
     start_positions : (N, 2) float array [m], optional
         Where the robots start; sub-paths are then assigned by a minimum-cost
         matching and each robot gets an approach segment.
@@ -95,7 +99,10 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
     wl = np.array([w.length for w in chain.works])
     k = min(n_robots, n)
     cuts = _best_cuts(wt, jt, wl, jl, k=k, alpha=alpha)
-    paths = [_path(chain, cuts[j], cuts[(j + 1) % k] if k > 1 else cuts[0] + n, n)
+    # A robot placed at a start pose keeps its path's order (the approach is priced on it).
+    reorder = polish and start_positions is None
+    paths = [_path(chain, cuts[j], cuts[(j + 1) % k] if k > 1 else cuts[0] + n, n,
+                   polish=reorder, workspace=workspace)
              for j in range(k)]
     paths += [[] for _ in range(n_robots - k)]
     if start_positions is not None:
@@ -108,15 +115,28 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
     return Split(tuple(int(c) for c in cuts), robots, float(total + alpha * makespan), kept)
 
 
-def _path(chain: Chain, cut_a: int, cut_b: int, n: int) -> list[Segment]:
-    """Works a+1 .. b and the joints between them (indices modulo n, b > a)."""
+def _path(chain: Chain, cut_a: int, cut_b: int, n: int, *, polish: bool = False,
+          workspace: Polygon | None = None) -> list[Segment]:
+    """Works a+1 .. b and the joints between them (indices modulo n, b > a).
+
+    ``polish``: the open path reordered by 2-opt where that shortens it
+    (:func:`doublecover.routing.polish.polish_open`).
+    """
     if cut_b <= cut_a:
         cut_b += n
+    idx = [i % n for i in range(cut_a + 1, cut_b + 1)]
+    works = [chain.works[i] for i in idx]
+    joints = [chain.joints[i] for i in idx[:-1]]
+    if polish:
+        from doublecover.routing.polish import polish_open
+
+        kinds = [chain.joint_kinds[i] for i in idx[:-1]]
+        works, joints, _ = polish_open(works, joints, kinds, workspace)
     out: list[Segment] = []
-    for i in range(cut_a + 1, cut_b + 1):
-        out.append(chain.works[i % n])
-        if i < cut_b and chain.joints[i % n].length > 0:
-            out.append(chain.joints[i % n])
+    for w, j in zip(works, [*joints, None], strict=True):
+        out.append(w)
+        if j is not None and j.length > 0:
+            out.append(j)
     return out
 
 

@@ -1,0 +1,300 @@
+"""Polish of a realised tour: local search on the order of its pieces.
+
+The realisation of an Eulerian tour keeps the tour's order of cells and crack
+edges.  Two local searches then shorten the closed chain without giving up
+anything it covers:
+
+- :func:`or_opt_items`, on whole items (a cell's sweep, a crack edge):
+  or-opt moves of one item and 2-opt reversals of stretches, the variants of
+  the items chosen again exactly afterwards by the realiser's Viterbi;
+- :func:`polish_works`, on single works (one lane, one crack edge), each
+  drivable either way: 2-opt and or-opt on the straight joints, the
+  practitioner's tool (a lawnmower orders its pieces the same way), started
+  from the tour's order so that it can only shorten it.
+
+Both are deterministic.  Beyond :data:`MAX_WORKS` pieces the work-level
+search is skipped (its moves are priced on n x n matrices).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from doublecover.trajectory import Mode, Segment
+
+if TYPE_CHECKING:
+    from doublecover.routing.realise import Chain
+    from doublecover.routing.realise import _Variant as Variant
+
+#: Most works (lanes and crack edges) the work-level polish takes on.
+MAX_WORKS = 1500
+#: Most improving 2-opt moves per pass.
+MAX_MOVES = 2000
+
+#: Passes of the or-opt polish over the items of a realised tour.
+OR_OPT_PASSES = 6
+
+
+def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
+    """A cyclic order of the items that shortens the chain: or-opt moves of one item.
+
+    Each move takes one item out (joining its neighbours directly) and puts
+    it between two others in its best variant there, when that shortens the
+    closed chain; passes repeat until no move helps.  The variants are then
+    chosen again exactly for the new order by the caller.
+    """
+    m = len(items)
+    order = list(range(m))
+    var = list(choice)
+    starts = [np.array([v.start for v in it]) for it in items]
+    ends = [np.array([v.end for v in it]) for it in items]
+    inner = [np.array([v.inner for v in it]) for it in items]
+    for _ in range(OR_OPT_PASSES):
+        improved = False
+        for k in list(order):
+            pos = order.index(k)
+            prev, nxt = order[pos - 1], order[(pos + 1) % m]
+            pe, ns = ends[prev][var[prev]], starts[nxt][var[nxt]]
+            gain = (np.linalg.norm(pe - starts[k][var[k]]) + inner[k][var[k]]
+                    + np.linalg.norm(ends[k][var[k]] - ns) - np.linalg.norm(pe - ns))
+            rest = order[:pos] + order[pos + 1:]
+            a_end = np.array([ends[i][var[i]] for i in rest])
+            b_start = np.array([starts[j][var[j]] for j in rest[1:] + rest[:1]])
+            # cost[g, v]: insert k in variant v into the gap after rest[g].
+            cost = (np.linalg.norm(a_end[:, None, :] - starts[k][None, :, :], axis=2)
+                    + inner[k][None, :]
+                    + np.linalg.norm(ends[k][None, :, :] - b_start[:, None, :], axis=2)
+                    - np.linalg.norm(a_end - b_start, axis=1)[:, None])
+            g, v = np.unravel_index(int(np.argmin(cost)), cost.shape)
+            if cost[g, v] < gain - 1e-9:
+                order = rest[:g + 1] + [k] + rest[g + 1:]
+                var[k] = int(v)
+                improved = True
+        order, var, flipped = _two_opt(order, var, items, starts, ends)
+        improved = improved or flipped
+        if not improved:
+            break
+    # Rotate so that the first item stays first: the chain's start is unchanged.
+    i0 = order.index(0)
+    return order[i0:] + order[:i0]
+
+
+def _reverse_variant(cands: list[Variant], v: int) -> int:
+    """The variant driving variant ``v``'s geometry backwards (``v`` itself if none)."""
+    for j, c in enumerate(cands):
+        if np.array_equal(c.start, cands[v].end) and np.array_equal(c.end, cands[v].start):
+            return j
+    return v
+
+
+def _two_opt(order: list[int], var: list[int], items: list[list[Variant]],
+             starts: list[np.ndarray], ends: list[np.ndarray], max_moves: int = 200
+             ) -> tuple[list[int], list[int], bool]:
+    """2-opt on the cyclic item order: reverse a stretch (each item driven backwards)."""
+    m = len(order)
+    moved = False
+    for _ in range(max_moves):
+        s = np.array([starts[k][var[k]] for k in order])
+        e = np.array([ends[k][var[k]] for k in order])
+        # delta[i, j]: reverse positions i+1 .. j (i < j < m - 1 keeps position 0 fixed).
+        dist_e_e = np.linalg.norm(e[:, None, :] - e[None, :, :], axis=2)
+        s_next = np.roll(s, -1, axis=0)
+        dist_s_s = np.linalg.norm(s_next[:, None, :] - s_next[None, :, :], axis=2)
+        old = np.linalg.norm(e - s_next, axis=1)
+        delta = dist_e_e + dist_s_s - old[:, None] - old[None, :]
+        iu = np.triu_indices(m, k=1)
+        valid = iu[1] < m - 1
+        if not valid.any():
+            break
+        cand = delta[iu][valid]
+        best = int(np.argmin(cand))
+        if cand[best] >= -1e-9:
+            break
+        i, j = int(iu[0][valid][best]), int(iu[1][valid][best])
+        stretch = order[i + 1:j + 1][::-1]
+        for k in stretch:
+            var[k] = _reverse_variant(items[k], var[k])
+        order = order[:i + 1] + stretch + order[j + 1:]
+        moved = True
+    return order, var, moved
+
+
+def _work_two_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> bool:
+    """One best-improvement 2-opt move on works (position 0 fixed); True if it moved."""
+    n = len(order)
+    st = np.where(flip[order, None], e[order], s[order])
+    en = np.where(flip[order, None], s[order], e[order])
+    st_next = np.roll(st, -1, axis=0)
+    old = np.linalg.norm(en - st_next, axis=1)
+    # Reversing positions i+1 .. j joins end i to (old) end j and start i+1 to start j+1.
+    delta = (np.linalg.norm(en[:, None, :] - en[None, :, :], axis=2)
+             + np.linalg.norm(st_next[:, None, :] - st_next[None, :, :], axis=2)
+             - old[:, None] - old[None, :])
+    delta[np.tril_indices(n)] = np.inf
+    delta[:, n - 1] = np.inf
+    k = int(np.argmin(delta))
+    i, j = divmod(k, n)
+    if not delta[i, j] < -1e-9:
+        return False
+    stretch = order[i + 1:j + 1]
+    flip[stretch] = ~flip[stretch]
+    order[i + 1:j + 1] = stretch[::-1]
+    return True
+
+
+def _work_or_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> bool:
+    """Or-opt moves of single works into their best gap and direction; True if any moved."""
+    moved = False
+    for w in list(order[1:]):
+        pos = order.index(w)
+        n = len(order)
+        prev, nxt = order[pos - 1], order[(pos + 1) % n]
+        a_end = s[prev] if flip[prev] else e[prev]
+        b_start = e[nxt] if flip[nxt] else s[nxt]
+        ws, we = (e[w], s[w]) if flip[w] else (s[w], e[w])
+        gain = (np.linalg.norm(a_end - ws) + np.linalg.norm(we - b_start)
+                - np.linalg.norm(a_end - b_start))
+        rest = order[:pos] + order[pos + 1:]
+        r = np.array(rest)
+        ends = np.where(flip[r, None], s[r], e[r])
+        starts = np.where(flip[r, None], e[r], s[r])
+        nexts = np.roll(starts, -1, axis=0)
+        base = np.linalg.norm(ends - nexts, axis=1)
+        fwd = np.linalg.norm(ends - s[w], axis=1) + np.linalg.norm(e[w] - nexts, axis=1) - base
+        bwd = np.linalg.norm(ends - e[w], axis=1) + np.linalg.norm(s[w] - nexts, axis=1) - base
+        g_f, g_b = int(np.argmin(fwd)), int(np.argmin(bwd))
+        best_g, rev = (g_f, False) if fwd[g_f] <= bwd[g_b] else (g_b, True)
+        cost = fwd[g_f] if not rev else bwd[g_b]
+        if cost < gain - 1e-9:
+            order[:] = rest[:best_g + 1] + [w] + rest[best_g + 1:]
+            flip[w] = rev
+            moved = True
+    return moved
+
+
+def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
+    """The chain with its works reordered (and reversed) where that shortens it.
+
+    Joints between works that stay neighbours in the same direction keep their
+    geometry and kind; a new joint is a straight move (a free path in a
+    non-convex workspace): a hop when it joins two lanes of one cell, a
+    connection otherwise.  The first work stays first.
+
+    Examples
+    --------
+    >>> from doublecover.routing.realise import CONNECTION, Chain
+    >>> lanes = [Segment(Mode.EXPLORE, np.array([[x, 0.0], [x, 1.0]])) for x in (0, 2, 1, 3)]
+    >>> joints = [Segment(Mode.TRANSIT, np.vstack([a.xy[-1], b.xy[0]]))
+    ...           for a, b in zip(lanes, lanes[1:] + lanes[:1])]
+    >>> chain = Chain(tuple(lanes), tuple(joints), (CONNECTION,) * 4)
+    >>> round(chain.length, 3), round(polish_works(chain).length, 3)
+    (13.049, 10.0)
+    """
+    from doublecover.graphs import free_path
+    from doublecover.routing.realise import CONNECTION, HOP, Chain
+
+    n = len(chain.works)
+    if n < 4 or n > MAX_WORKS:
+        return chain
+    s = np.array([w.xy[0] for w in chain.works])
+    e = np.array([w.xy[-1] for w in chain.works])
+    order = list(range(n))
+    flip = np.zeros(n, dtype=bool)
+    for _ in range(MAX_MOVES):
+        if not _work_two_opt(s, e, order, flip) and not _work_or_opt(s, e, order, flip):
+            break
+    if order == list(range(n)) and not flip.any():
+        return chain
+    convex = workspace is None or workspace.equals(workspace.convex_hull)
+    works = [chain.works[k].reversed() if flip[k] else chain.works[k] for k in order]
+    joints: list[Segment] = []
+    kinds: list[str] = []
+    for i, k in enumerate(order):
+        nk = order[(i + 1) % n]
+        if nk == (k + 1) % n and not flip[k] and not flip[nk]:
+            joints.append(chain.joints[k])
+            kinds.append(chain.joint_kinds[k])
+            continue
+        a, b = works[i], works[(i + 1) % n]
+        path = (np.vstack([a.xy[-1], b.xy[0]]) if convex
+                else free_path(a.xy[-1], b.xy[0], workspace))
+        same_cell = (a.mode == b.mode == Mode.EXPLORE and a.edge is not None
+                     and a.edge == b.edge)
+        joints.append(Segment(Mode.EXPLORE if same_cell else Mode.TRANSIT, path))
+        kinds.append(HOP if same_cell else CONNECTION)
+    out = Chain(tuple(works), tuple(joints), tuple(kinds))
+    return out if out.length < chain.length - 1e-9 else chain
+
+
+def _open_two_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> bool:
+    """One best-improvement 2-opt move on an open path of works; True if it moved."""
+    n = len(order)
+    st = np.where(flip[order, None], e[order], s[order])
+    en = np.where(flip[order, None], s[order], e[order])
+    old = np.append(np.linalg.norm(en[:-1] - st[1:], axis=1), 0.0)  # no joint after the last
+    # delta[i + 1, j]: reverse positions i+1 .. j; row 0 stands for i = -1 (a prefix).
+    before_end = np.vstack([np.full((1, 2), np.nan), en[:-1]])  # end of the work before i+1
+    join_in = np.linalg.norm(before_end[:, None, :] - en[None, :, :], axis=2)  # to end j
+    join_in = np.where(np.isnan(join_in), 0.0, join_in)
+    after = np.vstack([st[1:], np.full((1, 2), np.nan)])  # start of the work after j
+    join_out = np.linalg.norm(st[:, None, :] - after[None, :, :], axis=2)  # start i+1 to it
+    join_out = np.where(np.isnan(join_out), 0.0, join_out)
+    old_in = np.append(0.0, old[:-1])  # joint into position i+1
+    delta = join_in + join_out - old_in[:, None] - old[None, :]
+    delta[np.tril_indices(n)] = np.inf  # need i+1 < j (a stretch of at least two works)
+    k = int(np.argmin(delta))
+    a, j = divmod(k, n)
+    if not delta[a, j] < -1e-9:
+        return False
+    stretch = order[a:j + 1]
+    flip[stretch] = ~flip[stretch]
+    order[a:j + 1] = stretch[::-1]
+    return True
+
+
+def polish_open(works: list[Segment], joints: list[Segment], kinds: list[str],
+                workspace: Polygon | None = None
+                ) -> tuple[list[Segment], list[Segment], list[str]]:
+    """One robot's open path of works, reordered by 2-opt where that shortens it.
+
+    ``joints[i]`` joins ``works[i]`` to ``works[i + 1]``; either end of the path
+    may move.  Same joint rules as :func:`polish_works`.
+    """
+    from doublecover.graphs import free_path
+    from doublecover.routing.realise import CONNECTION, HOP
+
+    n = len(works)
+    if n < 3 or n > MAX_WORKS:
+        return works, joints, kinds
+    s = np.array([w.xy[0] for w in works])
+    e = np.array([w.xy[-1] for w in works])
+    order = list(range(n))
+    flip = np.zeros(n, dtype=bool)
+    for _ in range(MAX_MOVES):
+        if not _open_two_opt(s, e, order, flip):
+            break
+    if order == list(range(n)) and not flip.any():
+        return works, joints, kinds
+    convex = workspace is None or workspace.equals(workspace.convex_hull)
+    new = [works[k].reversed() if flip[k] else works[k] for k in order]
+    out_j: list[Segment] = []
+    out_k: list[str] = []
+    for i in range(n - 1):
+        k, nk = order[i], order[i + 1]
+        if nk == k + 1 and not flip[k] and not flip[nk]:
+            out_j.append(joints[k])
+            out_k.append(kinds[k])
+            continue
+        a, b = new[i], new[i + 1]
+        path = (np.vstack([a.xy[-1], b.xy[0]]) if convex
+                else free_path(a.xy[-1], b.xy[0], workspace))
+        same_cell = a.mode == b.mode == Mode.EXPLORE and a.edge is not None and a.edge == b.edge
+        out_j.append(Segment(Mode.EXPLORE if same_cell else Mode.TRANSIT, path))
+        out_k.append(HOP if same_cell else CONNECTION)
+    before = sum(w.length for w in joints)
+    if sum(j.length for j in out_j) < before - 1e-9:
+        return new, out_j, out_k
+    return works, joints, kinds
