@@ -238,7 +238,8 @@ def _region_path(region: Region, *, robot: RobotParams, alpha: float, paper: boo
     chain = realise_tour(scc_tour(sim), sim, decomposition=region.decomposition,
                          crack_graph=region.crack_graph, workspace=region.polygon,
                          merge_cells=not paper, as_traversed=paper, polish=not paper)
-    split = split_chain(chain, n_robots=1, robot=robot, alpha=alpha, workspace=region.polygon)
+    split = split_chain(chain, n_robots=1, robot=robot, alpha=alpha, polish=not paper,
+                        workspace=region.polygon)
     return list(split.robots[0].segments), split.connection_length
 
 

@@ -145,34 +145,86 @@ def _work_two_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarr
     return True
 
 
-def _work_or_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> bool:
-    """Or-opt moves of single works into their best gap and direction; True if any moved."""
+def _work_or_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray,
+                 length: int = 1) -> bool:
+    """Or-opt moves of stretches of ``length`` works into their best gap and direction."""
     moved = False
-    for w in list(order[1:]):
-        pos = order.index(w)
+    p = 1
+    while p + length <= len(order):
         n = len(order)
-        prev, nxt = order[pos - 1], order[(pos + 1) % n]
+        seg = order[p:p + length]
+        prev, nxt = order[p - 1], order[(p + length) % n]
         a_end = s[prev] if flip[prev] else e[prev]
         b_start = e[nxt] if flip[nxt] else s[nxt]
-        ws, we = (e[w], s[w]) if flip[w] else (s[w], e[w])
+        ws = e[seg[0]] if flip[seg[0]] else s[seg[0]]
+        we = s[seg[-1]] if flip[seg[-1]] else e[seg[-1]]
         gain = (np.linalg.norm(a_end - ws) + np.linalg.norm(we - b_start)
                 - np.linalg.norm(a_end - b_start))
-        rest = order[:pos] + order[pos + 1:]
+        rest = order[:p] + order[p + length:]
         r = np.array(rest)
         ends = np.where(flip[r, None], s[r], e[r])
-        starts = np.where(flip[r, None], e[r], s[r])
-        nexts = np.roll(starts, -1, axis=0)
+        nexts = np.roll(np.where(flip[r, None], e[r], s[r]), -1, axis=0)
         base = np.linalg.norm(ends - nexts, axis=1)
-        fwd = np.linalg.norm(ends - s[w], axis=1) + np.linalg.norm(e[w] - nexts, axis=1) - base
-        bwd = np.linalg.norm(ends - e[w], axis=1) + np.linalg.norm(s[w] - nexts, axis=1) - base
+        fwd = np.linalg.norm(ends - ws, axis=1) + np.linalg.norm(we - nexts, axis=1) - base
+        bwd = np.linalg.norm(ends - we, axis=1) + np.linalg.norm(ws - nexts, axis=1) - base
         g_f, g_b = int(np.argmin(fwd)), int(np.argmin(bwd))
-        best_g, rev = (g_f, False) if fwd[g_f] <= bwd[g_b] else (g_b, True)
-        cost = fwd[g_f] if not rev else bwd[g_b]
+        rev = bwd[g_b] < fwd[g_f]
+        g, cost = (g_b, bwd[g_b]) if rev else (g_f, fwd[g_f])
         if cost < gain - 1e-9:
-            order[:] = rest[:best_g + 1] + [w] + rest[best_g + 1:]
-            flip[w] = rev
+            if rev:
+                flip[seg] = ~flip[seg]
+                seg = seg[::-1]
+            order[:] = rest[:g + 1] + seg + rest[g + 1:]
             moved = True
+        p += 1
     return moved
+
+
+def _local_search(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> None:
+    """2-opt, then or-opt of stretches of one to three works, until neither helps."""
+    for _ in range(MAX_MOVES):
+        if _work_two_opt(s, e, order, flip):
+            continue
+        if not any([_work_or_opt(s, e, order, flip, length) for length in (1, 2, 3)]):
+            break
+
+
+def _closed_length(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> float:
+    st = np.where(flip[order, None], e[order], s[order])
+    en = np.where(flip[order, None], s[order], e[order])
+    return float(np.linalg.norm(en - np.roll(st, -1, axis=0), axis=1).sum())
+
+
+def _tour_start(n: int) -> tuple[list[int], np.ndarray]:
+    return list(range(n)), np.zeros(n, dtype=bool)
+
+
+def _sweep_start(chain: Chain, s: np.ndarray, e: np.ndarray) -> tuple[list[int], np.ndarray]:
+    """A practitioner's start: lanes left to right, alternating, crack edges inserted cheapest."""
+    n = len(chain.works)
+    lanes = [k for k, w in enumerate(chain.works) if w.mode == Mode.EXPLORE]
+    others = [k for k in range(n) if chain.works[k].mode != Mode.EXPLORE]
+    lanes.sort(key=lambda k: (round(float(s[k, 0] + e[k, 0]) / 2, 6), float(s[k, 1] + e[k, 1])))
+    flip = np.zeros(n, dtype=bool)
+    for i, k in enumerate(lanes):
+        up = s[k, 1] <= e[k, 1]
+        flip[k] = up != (i % 2 == 0)
+    order = lanes[:] if lanes else others[:1]
+    for k in others:
+        if k in order:
+            continue
+        r = np.array(order)
+        ends = np.where(flip[r, None], s[r], e[r])
+        nexts = np.roll(np.where(flip[r, None], e[r], s[r]), -1, axis=0)
+        base = np.linalg.norm(ends - nexts, axis=1)
+        fwd = np.linalg.norm(ends - s[k], axis=1) + np.linalg.norm(e[k] - nexts, axis=1) - base
+        bwd = np.linalg.norm(ends - e[k], axis=1) + np.linalg.norm(s[k] - nexts, axis=1) - base
+        g_f, g_b = int(np.argmin(fwd)), int(np.argmin(bwd))
+        rev = bool(bwd[g_b] < fwd[g_f])
+        g = g_b if rev else g_f
+        flip[k] = rev
+        order.insert(g + 1, k)
+    return order, flip
 
 
 def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
@@ -201,11 +253,16 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
         return chain
     s = np.array([w.xy[0] for w in chain.works])
     e = np.array([w.xy[-1] for w in chain.works])
-    order = list(range(n))
-    flip = np.zeros(n, dtype=bool)
-    for _ in range(MAX_MOVES):
-        if not _work_two_opt(s, e, order, flip) and not _work_or_opt(s, e, order, flip):
-            break
+    best: tuple[float, list[int], np.ndarray] | None = None
+    for order, flip in (_tour_start(n), _sweep_start(chain, s, e)):
+        _local_search(s, e, order, flip)
+        length = _closed_length(s, e, order, flip)
+        if best is None or length < best[0] - 1e-9:
+            best = (length, order, flip)
+    assert best is not None
+    _, order, flip = best
+    i0 = order.index(0)  # the first work stays first
+    order = order[i0:] + order[:i0]
     if order == list(range(n)) and not flip.any():
         return chain
     convex = workspace is None or workspace.equals(workspace.convex_hull)
