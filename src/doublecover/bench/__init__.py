@@ -9,7 +9,9 @@
 
 The sweeps run through :mod:`doublecover.bench.runner` (local processes
 with ``--jobs``, a Dask cluster with ``--scheduler``, ``--resume``); the
-suites are in :mod:`doublecover.bench.suites`.
+suites are in :mod:`doublecover.bench.suites`.  A sweep in which any run
+errored still writes its reports, then exits with :data:`EXIT_RUNS_FAILED`
+and a one-line summary on stderr.
 """
 
 from __future__ import annotations
@@ -17,9 +19,13 @@ from __future__ import annotations
 import argparse
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 from typing import Any
+
+#: Exit code of ``doublecover bench`` when any run of the sweep errored.
+EXIT_RUNS_FAILED = 1
 
 
 def machine_info() -> dict[str, Any]:
@@ -41,15 +47,16 @@ def machine_info() -> dict[str, Any]:
 def bench_planning(map_path: str | Path, *, n_robots: int = 3, planner: str = "g-mscc",
                    repeats: int = 5, workspace: tuple[float, float] | None = None
                    ) -> dict[str, Any]:
-    """Median per-stage planning times on one map; image extraction included."""
-    from doublecover.cli import load_scenario
+    """Median per-stage planning times on one crack map; image extraction included."""
+    from doublecover.bench.runner import load_map_file
     from doublecover.pipeline import plan
+    from doublecover.scenario import TeamParams
 
     runs: list[dict[str, float]] = []
     metrics: dict[str, Any] = {}
     for _ in range(repeats):
-        sc, extra = load_scenario(map_path, n_robots=n_robots, workspace=workspace, scale=None,
-                                  config=None, sweep_angle=None)
+        sc, extra = load_map_file(map_path, workspace=workspace)
+        sc = sc.replace(team=TeamParams(n_robots=n_robots, alpha=sc.team.alpha))
         t0 = time.perf_counter()
         result = plan(sc, planner=planner, seed=0, extra_timings=extra)
         wall = time.perf_counter() - t0
@@ -114,9 +121,7 @@ def add_bench_parser(sub: Any) -> None:
                     help="mosaics of K x K paper-sized tiles (default: 1 2 3 4 5, "
                          "i.e. 1x to 25x the paper's area)")
     sc.add_argument("--robots", type=int, default=3)
-    from doublecover.cli import cmd_bench
-
-    sp.set_defaults(func=cmd_bench)
+    sp.set_defaults(func=run_bench)
 
 
 def _prepare_out(args: argparse.Namespace, csv_name: str) -> Path:
@@ -155,6 +160,7 @@ def run_bench(args: argparse.Namespace) -> int:
             print(f"  {k:>14s}: {v:8.3f} s   (cold {res['cold_s'][k]:.3f} s)")
         return 0
     from doublecover.bench import suites
+    from doublecover.bench.runner import failure_summary, read_rows
 
     opts = suites.SweepOptions(jobs=args.jobs, scheduler=args.scheduler, resume=args.resume,
                                progress=not args.no_progress)
@@ -175,4 +181,9 @@ def run_bench(args: argparse.Namespace) -> int:
     else:
         raise ValueError(f"unknown bench {args.bench!r}")
     print(f"wrote {', '.join(str(p) for p in files.values())}")
+    # The reports are written either way; a sweep with a failed run is not a pass.
+    failed = failure_summary(read_rows(files["csv"]))
+    if failed is not None:
+        print(f"doublecover bench: error: {failed}; see {files['csv']}", file=sys.stderr)
+        return EXIT_RUNS_FAILED
     return 0

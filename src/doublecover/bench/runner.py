@@ -170,16 +170,28 @@ def load_map(map_ref: str) -> tuple[Scenario, dict[str, float]]:
     kind, _, rest = map_ref.partition(":")
     if kind == "shared":
         from doublecover.bench.data import crackmaps_dir
-        from doublecover.cracks.io import load_crack_map
 
-        path = crackmaps_dir() / rest
-        t0 = time.perf_counter()
-        cracks, ws = load_crack_map(path, workspace=Scenario.rectangle(*PAPER_WORKSPACE))
-        extract = time.perf_counter() - t0
-        return Scenario(workspace=ws, cracks=cracks, name=path.stem), {"extract": extract}
+        return load_map_file(crackmaps_dir() / rest, workspace=PAPER_WORKSPACE)
     if kind == "gen":
         return _mosaic(*rest.split(":")), {}
     raise ValueError(f"unknown map reference {map_ref!r}")
+
+
+def load_map_file(path: str | Path, *, workspace: tuple[float, float] | None = None
+                  ) -> tuple[Scenario, dict[str, float]]:
+    """The scenario (N = 3) of a crack map file and the extraction time [s].
+
+    ``workspace`` is a rectangle ``(l, w)`` [m]; None keeps
+    :func:`~doublecover.cracks.io.load_crack_map`'s default.
+    """
+    from doublecover.cracks.io import load_crack_map
+
+    p = Path(path)
+    ws = None if workspace is None else Scenario.rectangle(*workspace)
+    t0 = time.perf_counter()
+    cracks, ws = load_crack_map(p, workspace=ws)
+    extract = time.perf_counter() - t0
+    return Scenario(workspace=ws, cracks=cracks, name=p.stem), {"extract": extract}
 
 
 def _mosaic(dist: str, dens: str, seed: str, k_text: str) -> Scenario:
@@ -311,6 +323,23 @@ def read_rows(path: str | Path) -> list[dict[str, str]]:
         return []
     with p.open(newline="", encoding="utf-8") as fh:
         return list(csv.DictReader(fh))
+
+
+def failure_summary(rows: Sequence[dict[str, str]]) -> str | None:
+    """One line on the rows whose status is not ``ok``; None when every run succeeded.
+
+    >>> failure_summary([{"key": "a", "status": "ok", "error": ""}]) is None
+    True
+    >>> failure_summary([{"key": "a", "status": "ok", "error": ""},
+    ...                  {"key": "b", "status": "error", "error": "ValueError: no map"}])
+    '1 of 2 runs failed (first: b: ValueError: no map)'
+    """
+    failed = [r for r in rows if r.get("status") != "ok"]
+    if not failed:
+        return None
+    first = failed[0]
+    return (f"{len(failed)} of {len(rows)} runs failed "
+            f"(first: {first.get('key', '?')}: {first.get('error') or 'no error message'})")
 
 
 def comparable(rows: Iterable[dict[str, str]]) -> list[dict[str, str]]:
