@@ -91,8 +91,11 @@ def equal_area_strips(workspace: Polygon, n: int) -> tuple[Polygon | MultiPolygo
 
     Examples
     --------
-    >>> [round(s.area, 6) for s in equal_area_strips(box(0, 0, 4.7, 4.5), 3)]
+    >>> strips = equal_area_strips(box(0, 0, 4.7, 4.5), 3)
+    >>> [round(s.area, 3) for s in strips]  # equal up to the border snapping
     [7.05, 7.05, 7.05]
+    >>> [round(s.bounds[2], 6) for s in strips]
+    [1.566667, 3.133333, 4.7]
     """
     if n < 1:
         raise ValueError(f"need at least one strip, got {n}")

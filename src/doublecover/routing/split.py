@@ -75,17 +75,23 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
 
     Examples
     --------
-    A split always partitions the chain's work segments:
+    Six 1 m boustrophedon lanes 0.4 m apart, closed into a cycle by a 2 m
+    hop back to the start.  Two robots get three lanes each, and the two
+    joints cut are the long way back and the hop in the middle:
 
     >>> from doublecover.routing.realise import Chain, HOP
-    >>> lane = lambda x: Segment(Mode.EXPLORE, np.array([[x, 0.0], [x, 1.0]]))
-    >>> works = tuple(lane(0.4 * i) for i in range(6))
-    >>> joints = tuple(Segment(Mode.EXPLORE, np.vstack([a.xy[-1], b.xy[0]]))
+    >>> def lane(i):
+    ...     xy = np.array([[0.4 * i, 0.0], [0.4 * i, 1.0]])
+    ...     return Segment(Mode.EXPLORE, xy if i % 2 == 0 else xy[::-1])
+    >>> works = tuple(lane(i) for i in range(6))
+    >>> joints = tuple(Segment(Mode.TRANSIT, np.vstack([a.xy[-1], b.xy[0]]))
     ...                for a, b in zip(works, works[1:] + works[:1]))
     >>> chain = Chain(works, joints, (HOP,) * 6)
     >>> s = split_chain(chain, n_robots=2, robot=RobotParams(), alpha=0.1)
-    >>> sum(len([g for g in p.segments if g.length > 0.5]) for p in s.robots)
-    6
+    >>> [sum(g.mode is Mode.EXPLORE for g in p.segments) for p in s.robots]
+    [3, 3]
+    >>> s.cuts
+    (2, 5)
     """
     n = len(chain)
     if n == 0:
