@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import shapely
 from shapely.geometry import Polygon, box
-from tests.conftest import crackmap_paths
 
 from doublecover.bench.runner import _plan
 from doublecover.cracks.generator import generate_crack_network
@@ -19,6 +18,7 @@ from doublecover.routing.baselines import (
 )
 from doublecover.scenario import Scenario, TeamParams
 from doublecover.trajectory import Mode
+from shared_maps import crackmap_paths
 
 BASELINES = {"s-mscc": plan_smscc, "mgreedy": plan_mgreedy}
 

@@ -10,12 +10,12 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString
-from tests.strategies import crack_networks, small_polylines, smooth_polylines
 
 from doublecover.cracks.graph import SAFETY, branch_curvature, build_crack_graph
 from doublecover.cracks.simplify import min_node_cover, shortcut_is_valid
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import CrackNetwork
+from strategies import crack_networks, small_polylines, smooth_polylines
 
 A = 0.069
 KAPPA = 8.0

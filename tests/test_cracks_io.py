@@ -10,10 +10,10 @@ import pytest
 import scipy.io
 from PIL import Image
 from shapely.geometry import box
-from tests.conftest import crackmap_paths
 
 from doublecover.cracks.io import load_crack_map
 from doublecover.errors import InvalidScenarioError
+from shared_maps import crackmap_paths
 
 
 def _canvas(h: int = 200, w: int = 300) -> np.ndarray:

@@ -17,7 +17,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point
 
-from conftest import crackmap_paths
 from doublecover.cracks.generator import generate_crack_network
 from doublecover.graphs import CELL, CRACK, TRANSIT, tour_is_eulerian
 from doublecover.pipeline import plan, prepare
@@ -25,6 +24,7 @@ from doublecover.routing import allocate
 from doublecover.routing.tours import scc_tour
 from doublecover.scenario import Scenario, TeamParams
 from doublecover.trajectory import Mode, Plan
+from shared_maps import crackmap_paths
 
 WS = Scenario.rectangle(4.7, 4.5)
 
