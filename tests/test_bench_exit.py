@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import pytest
-
 from doublecover.bench import EXIT_RUNS_FAILED
 from doublecover.bench import data as bench_data
 from doublecover.cli import main
@@ -24,9 +22,5 @@ def test_a_sweep_whose_runs_all_error_exits_non_zero(tmp_path, monkeypatch, caps
     assert err[0].startswith("doublecover bench: error: 2 of 2 runs failed (first: ")
     assert "crack maps were not found" in err[0]
     assert (tmp_path / "t1" / "table1.md").exists()  # the reports are still written
+    # A sweep without errors exits 0: test_bench.test_cli_table1_two_maps.
 
-
-@pytest.mark.shared_data
-def test_a_sweep_without_errors_exits_zero(crackmaps_dir, tmp_path) -> None:
-    assert main(["bench", "table1", "--out", str(tmp_path / "t1"), "--maps", "U80",
-                 "--planners", "mgreedy", "--jobs", "1", "--no-progress"]) == 0
