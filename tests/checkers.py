@@ -149,7 +149,7 @@ def _check_coverage(plan: Plan, min_coverage: float) -> list[str]:
 
 
 def _crack_samples(cg: CrackGraph) -> tuple[np.ndarray, np.ndarray]:
-    """Points along every b(e) (away from the nodes) and the G_c edge of each."""
+    """Points along every b(e) and the G_c edge of each."""
     pts, owner = [], []
     for k, e in enumerate(cg.edges):
         xy = shapely.get_coordinates(shapely.segmentize(LineString(e.crack), CRACK_STEP))
@@ -158,14 +158,16 @@ def _crack_samples(cg: CrackGraph) -> tuple[np.ndarray, np.ndarray]:
         owner.append(np.full(len(mid), k))
     if not pts:
         return np.zeros((0, 2)), np.zeros(0, int)
-    p, o = np.vstack(pts), np.concatenate(owner)
-    # Where b(e) meet (junctions, cut points) a point may touch two intervals.
-    nodes = shapely.points(cg.nodes)
-    near = shapely.STRtree(nodes).query(shapely.points(p), predicate="dwithin",
-                                        distance=10 * ON_CRACK_TOL)[0]
-    keep = np.ones(len(p), bool)
+    return np.vstack(pts), np.concatenate(owner)
+
+
+def _away_from(pts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Mask of the points farther than 10 tolerances from every point of ``ends``."""
+    near = shapely.STRtree(shapely.points(ends)).query(
+        shapely.points(pts), predicate="dwithin", distance=10 * ON_CRACK_TOL)[0]
+    keep = np.ones(len(pts), bool)
     keep[near] = False
-    return p[keep], o[keep]
+    return keep
 
 
 def _check_service(plan: Plan) -> list[str]:
@@ -182,6 +184,13 @@ def _check_service(plan: Plan) -> list[str]:
     if len(pts) and not service:
         return [*out, f"the scenario has {len(cg.edges)} crack edges and the plan services none"]
     if service:
+        # Where intervals meet (G_c nodes, and the cut points of planners that
+        # split cracks further, like S-mSCC at its strip borders) a point may
+        # touch two of them: only points away from every interval end count.
+        ends = np.vstack([cg.nodes.reshape(-1, 2)]
+                         + [s.crack[[0, -1]] for _, _, s in service])
+        keep = _away_from(pts, ends)
+        pts, owner = pts[keep], owner[keep]
         intervals = _lines([s.crack for _, _, s in service])
         hits = shapely.STRtree(intervals).query(shapely.points(pts), predicate="dwithin",
                                                 distance=ON_CRACK_TOL)[0]
