@@ -1,4 +1,4 @@
-"""Invariants of the S-mSCC and mGreedy baselines (the same ones HCMR must meet)."""
+"""The S-mSCC and mGreedy baselines: the shared invariants (``checkers``) and their own."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
+from checkers import assert_plan_ok
 from doublecover.bench.runner import _plan
 from doublecover.cracks.generator import generate_crack_network
 from doublecover.pipeline import prepare
@@ -18,7 +19,6 @@ from doublecover.routing.baselines import (
 )
 from doublecover.scenario import Scenario, TeamParams
 from doublecover.trajectory import Mode
-from shared_maps import crackmap_paths
 
 BASELINES = {"s-mscc": plan_smscc, "mgreedy": plan_mgreedy}
 
@@ -39,24 +39,11 @@ def prepared(request):
     return sc, prepare(sc)
 
 
-def _continuous(path) -> bool:
-    segs = path.segments
-    return all(np.allclose(a.xy[-1], b.xy[0], atol=1e-9)
-               for a, b in zip(segs[:-1], segs[1:], strict=True))
-
-
 @pytest.mark.parametrize("name", sorted(BASELINES))
-def test_coverage_and_continuity(prepared, name):
+def test_invariants(prepared, name):
     sc, prep = prepared
-    plan = _plan(sc, prep, name, 0, {})
-    m = plan.metrics
-    assert len(plan.robots) == sc.team.n_robots
-    assert m["sensor_coverage"] >= 0.99
-    assert m["filling_coverage"] >= 0.999
-    assert all(_continuous(p) for p in plan.robots)
-    assert all(p.segments for p in plan.robots)
-    assert m["total_path_length_m"] >= m["lower_bound_path_m"]
-    assert m["task_time_s"] >= m["lower_bound_time_s"]
+    assert_plan_ok(_plan(sc, prep, name, 7, {}),
+                   seed_replan=lambda: _plan(sc, prepare(sc), name, 7, {}))
 
 
 def test_mgreedy_services_every_crack_edge_once(prepared):
@@ -109,13 +96,6 @@ def test_strips_equal_area_and_disjoint(ws, n):
     assert shapely.union_all(strips).symmetric_difference(ws).area <= 1e-9
 
 
-def test_mgreedy_deterministic_for_a_seed(prepared):
-    sc, prep = prepared
-    a = _plan(sc, prep, "mgreedy", 7, {})
-    b = _plan(sc, prep, "mgreedy", 7, {})
-    assert a.to_json() == b.to_json()
-
-
 @pytest.mark.parametrize("name", sorted(BASELINES))
 def test_start_poses_are_used(name):
     starts = np.array([[0.1, 0.1, 0.0], [4.6, 0.1, 0.0], [2.3, 4.4, 0.0]])
@@ -123,8 +103,7 @@ def test_start_poses_are_used(name):
     plan = _plan(sc, prepare(sc), name, 0, {})
     firsts = sorted(tuple(np.round(p.segments[0].xy[0], 9)) for p in plan.robots)
     assert firsts == sorted(tuple(np.round(s[:2], 9)) for s in starts)
-    assert plan.metrics["sensor_coverage"] >= 0.99
-    assert plan.metrics["filling_coverage"] >= 0.999
+    assert_plan_ok(plan)
 
 
 def _shared_case(path):
@@ -135,26 +114,14 @@ def _shared_case(path):
     return sc, prepare(sc)
 
 
-def _check_shared(path):
-    sc, prep = _shared_case(path)
-    for name in sorted(BASELINES):
-        m = _plan(sc, prep, name, 0, {}).metrics
-        assert m["sensor_coverage"] >= 0.99, (path.name, name)
-        assert m["filling_coverage"] >= 0.999, (path.name, name)
-
-
 @pytest.mark.shared_data
 @pytest.mark.parametrize("rel", ["uniform/myCrack8_100_1.png",
                                  "gaussian/Gaussian1/myCrackGauss_s10_100.mat"])
-def test_coverage_on_two_shared_maps(crackmaps_dir, rel):
-    _check_shared(crackmaps_dir / rel)
-
-
-@pytest.mark.slow
-@pytest.mark.shared_data
-@pytest.mark.parametrize("path", crackmap_paths(), ids=lambda p: p.stem)
-def test_coverage_on_every_shared_map(path):
-    _check_shared(path)
+def test_invariants_on_two_shared_maps(crackmaps_dir, rel):
+    # Every planner on all 80 maps: test_invariants.test_every_planner_on_every_real_map.
+    sc, prep = _shared_case(crackmaps_dir / rel)
+    for name in sorted(BASELINES):
+        assert_plan_ok(_plan(sc, prep, name, 0, {}))
 
 
 def test_smscc_strip_borders_on_the_snapping_grid():
@@ -162,5 +129,4 @@ def test_smscc_strip_borders_on_the_snapping_grid():
     from doublecover.bench.runner import load_map
 
     sc, _ = load_map("gen:uniform:100:0:1")
-    m = _plan(sc, prepare(sc), "s-mscc", 0, {}).metrics
-    assert m["sensor_coverage"] >= 0.99 and m["filling_coverage"] >= 0.999
+    assert_plan_ok(_plan(sc, prepare(sc), "s-mscc", 0, {}))

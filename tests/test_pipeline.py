@@ -1,30 +1,28 @@
-"""End-to-end invariants of the planning pipeline on generated and real maps.
+"""The pipeline's stages on generated maps: G_sim, realisation, sweep angle, start poses.
 
-Coverage, every crack edge serviced exactly once, continuity, lower bounds,
-Eulerian G_sim, and determinism for a seed.
+What every plan of every planner must satisfy (coverage, service, continuity,
+lower bounds, determinism) is checked once, by ``checkers.check_plan``, in
+``test_invariants.py``.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections import Counter
 
 import networkx as nx
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 from shapely.geometry import LineString, Point
 
+from checkers import assert_plan_ok
 from doublecover.cracks.generator import generate_crack_network
 from doublecover.graphs import CELL, CRACK, TRANSIT, tour_is_eulerian
 from doublecover.pipeline import plan, prepare
 from doublecover.routing import allocate
 from doublecover.routing.tours import scc_tour
 from doublecover.scenario import Scenario, TeamParams
-from doublecover.trajectory import Mode, Plan
-from shared_maps import crackmap_paths
+from doublecover.trajectory import Mode
 
 WS = Scenario.rectangle(4.7, 4.5)
 
@@ -34,27 +32,6 @@ def generated(seed: int, density: float = 80, distribution: str = "uniform",
     cracks = generate_crack_network(WS, density=density, distribution=distribution, rng=seed)
     return Scenario(workspace=WS, cracks=cracks, team=TeamParams(n_robots=n_robots),
                     name=f"gen-{distribution}-{density}-{seed}")
-
-
-def check_plan_invariants(p: Plan, prep) -> None:
-    """What every plan of every planner must satisfy."""
-    m = p.metrics
-    assert m["sensor_coverage"] >= 0.99, m["sensor_coverage"]
-    assert m["filling_coverage"] >= 0.999, m["filling_coverage"]
-    # Every crack edge serviced exactly once.
-    sim = prep.problem.graphs.sim
-    crack_ids = sorted(d["id"] for _, _, d in sim.edges(data=True) if d["kind"] == CRACK)
-    served = Counter(s.edge for r in p.robots for s in r.segments if s.mode is Mode.SERVICE)
-    assert sorted(served) == crack_ids
-    assert all(c == 1 for c in served.values())
-    # Every path is continuous.
-    for r in p.robots:
-        for a, b in itertools.pairwise(r.segments):
-            np.testing.assert_allclose(a.xy[-1], b.xy[0], atol=1e-9)
-    # Lower bounds hold.
-    assert m["lower_bound_path_m"] <= m["total_path_length_m"] + 1e-9
-    assert m["lower_bound_time_s"] <= m["task_time_s"] + 1e-9
-    assert len(p.robots) == p.scenario.team.n_robots
 
 
 def test_gsim_is_connected_and_eulerian_and_holds_every_edge() -> None:
@@ -112,26 +89,10 @@ def test_merging_runs_of_cells_never_lengthens_the_sweep() -> None:
     assert lane_length(merged) <= lane_length(own) + 1e-9
 
 
-@pytest.mark.parametrize("planner, n", [("g-mscc", 3), ("g-mscc", 1), ("scc", 1)])
-def test_plan_invariants_on_a_generated_map(planner: str, n: int) -> None:
-    sc = generated(3, n_robots=n)
-    prep = prepare(sc)
-    p = plan(sc, planner=planner, prepared=prep)
-    check_plan_invariants(p, prep)
-
-
-def test_same_seed_same_plan_bytes() -> None:
-    sc = generated(4, distribution="gaussian")
-    a = plan(sc, planner="g-mscc", seed=5).to_json()
-    b = plan(sc, planner="g-mscc", seed=5).to_json()
-    assert a == b
-
-
 def test_sweep_angle_rotates_the_lanes() -> None:
     sc = generated(5).replace(sweep_angle=np.pi / 2)
-    prep = prepare(sc)
-    p = plan(sc, planner="g-mscc", prepared=prep)
-    check_plan_invariants(p, prep)
+    p = plan(sc, planner="g-mscc")
+    assert_plan_ok(p)
     lanes = [s.xy for r in p.robots for s in r.segments
              if s.mode is Mode.EXPLORE and s.length > 0.5]
     # Lanes now run along x: their y is constant.
@@ -142,33 +103,6 @@ def test_start_poses_are_where_robots_start() -> None:
     poses = np.array([[0.1, 0.1, 0.0], [4.6, 0.1, 0.0], [2.3, 4.4, 0.0]])
     sc = generated(6).replace(start_poses=poses)
     p = plan(sc, planner="g-mscc")
+    assert_plan_ok(p)
     starts = sorted(tuple(np.round(r.segments[0].xy[0], 9)) for r in p.robots)
     assert starts == sorted(tuple(np.round(q[:2], 9)) for q in poses)
-
-
-@pytest.mark.slow
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**31 - 1), density=st.sampled_from([35, 45, 50, 65, 80, 90, 95, 100]),
-       distribution=st.sampled_from(["uniform", "gaussian"]), n=st.integers(1, 4))
-def test_plan_invariants_on_200_generated_maps(seed: int, density: int, distribution: str,
-                                               n: int) -> None:
-    sc = generated(seed, density, distribution, n_robots=n)
-    prep = prepare(sc)
-    check_plan_invariants(plan(sc, planner="g-mscc", prepared=prep), prep)
-
-
-@pytest.mark.slow
-@pytest.mark.shared_data
-@pytest.mark.parametrize("path", crackmap_paths(), ids=lambda p: p.stem)
-def test_plan_invariants_on_every_real_map(path) -> None:
-    from doublecover.cracks.io import load_crack_map
-
-    cracks, ws = load_crack_map(path, workspace=WS)
-    sc = Scenario(workspace=ws, cracks=cracks, team=TeamParams(n_robots=3), name=path.stem)
-    prep = prepare(sc)
-    for planner in ("g-mscc", "hcmr"):
-        check_plan_invariants(plan(sc, planner=planner, prepared=prep), prep)
-
-
-def test_real_maps_are_found_or_skipped_clearly(crackmaps_dir) -> None:
-    assert len(crackmap_paths()) == 80
