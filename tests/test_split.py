@@ -67,8 +67,10 @@ def test_split_beats_the_naive_equal_time_split(seed: int, n: int, k: int) -> No
     # Naive: cut where cumulative time first passes j/k of the total.
     cum = np.cumsum(unit)
     naive = sorted({int(np.searchsorted(cum, unit.sum() * j / k)) % n for j in range(k)})
-    if len(naive) < k:
-        return
+    # Long segments can make naive cuts coincide: the naive split then uses
+    # fewer robots, which no k-cut split needs to lose to (an extra cut drops
+    # one more joint and splits a part), so the comparison holds all the same.
+    assert 1 <= len(naive) <= k
 
     def objective(cuts: list[int]) -> float:
         times = []
