@@ -69,14 +69,14 @@ def test_min_node_cover_straight_and_closed() -> None:
     assert len(idx) - 1 >= 10
 
 
-def test_min_node_cover_pixel_polyline_is_fast() -> None:
-    import time
-
+def test_min_node_cover_of_a_long_pixel_polyline() -> None:
+    # 2000 staircase pixels, the shape of a traced skeleton (its timing,
+    # numba compilation apart, is benchmarks/bench_cracks.py's job).
     t = np.linspace(0, 6, 2000)
     xy = np.round(np.column_stack((300 * t, 200 * np.sin(t)))) * 0.00154
-    start = time.perf_counter()
     idx = min_node_cover(xy, A)
-    assert time.perf_counter() - start < 2.0
+    assert idx[0] == 0 and idx[-1] == len(xy) - 1
+    assert np.all(np.diff(idx) > 0)
     _hausdorff_ok(xy, idx, A)
 
 
