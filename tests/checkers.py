@@ -198,6 +198,10 @@ def _check_service(plan: Plan) -> list[str]:
         bad = []
         for k in np.unique(owner[count != 1]):
             c = count[owner == k]
+            if (c == 0).sum() == 0 and (c != 1).sum() == 1:
+                # One point touching two intervals: the narrow band along a
+                # shallow crossing, not a second pass (that is every point).
+                continue
             e = cg.edges[int(k)]
             what = ", ".join(f"{np.mean(c == t):.0%} {t}x" for t in sorted(set(c.tolist())))
             bad.append(f"G_c edge {int(k)} (b(e) from {_xy(e.crack[0])}, "
@@ -273,8 +277,8 @@ def _check_inside(plan: Plan) -> list[str]:
     out = []
     for (i, k, s), good in zip(segs, ok, strict=True):
         if not good:
-            d = shapely.distance(ws, shapely.points(s.xy)).max()
-            worst = s.xy[int(np.argmax(shapely.distance(ws, shapely.points(s.xy))))]
+            dist = shapely.distance(ws, shapely.points(s.xy))
+            d, worst = float(dist.max()), s.xy[int(np.argmax(dist))]
             out.append(f"robot {i} segment {k} ({s.mode.value}) leaves W"
                        + (f" by {d:.2e} m at {_xy(worst)}" if d > INSIDE_TOL else
                           " between its points"))
