@@ -347,7 +347,7 @@ def _run_variants(datas: list[dict], decomposition: Decomposition, workspace: Po
     which other cells may rely on since lanes are shared).
     """
     ids = tuple(sorted(d["cell"] for d in datas))
-    key = ("run", ids)
+    key = ("run", ids, datas[0]["id"])  # the lanes are labelled with the first edge id
     if cache is not None and key in cache:
         return cache[key]
     cells = [decomposition.cells[i] for i in ids]
