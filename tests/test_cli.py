@@ -174,11 +174,11 @@ def test_plan_with_auto_sweep_angle(tmp_path) -> None:
     """--sweep-angle auto plans at one of the candidate angles and says which."""
     import math
 
+    from doublecover.cracks.generator import demo_scenario
     from doublecover.pipeline import candidate_sweep_angles
-    from doublecover.scenario import Scenario
 
     out = tmp_path / "auto"
-    sc = Scenario.default_demo(seed=1, n_robots=2)
+    sc = demo_scenario(seed=1, n_robots=2)
     scen = tmp_path / "scen.json"
     scen.write_text(sc.to_json() if hasattr(sc, "to_json") else json.dumps(sc.to_dict()))
     assert main(["plan", str(scen), "--planner", "g-mscc", "--sweep-angle", "auto",

@@ -24,22 +24,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / PACKAGE
 #: Cycles known today, each as the set of its modules.  Remove an entry when
 #: its cycle is fixed: the test fails while a listed cycle no longer exists,
 #: so the list cannot go stale, and it fails on any cycle not listed.
-EXPECTED_CYCLES: list[frozenset[str]] = [
-    # TODO(simulate-plotting): control.simulate imports plotting.simulation to
-    # write its pictures, and plotting.simulation imports SimulationResult
-    # from control.simulate (under TYPE_CHECKING).  Being fixed on another
-    # branch; delete this entry when that lands.
-    frozenset({"doublecover.control.simulate", "doublecover.plotting.simulation"}),
-    # TODO(demo-scenario): Scenario.default_demo (scenario.py) calls the crack
-    # generator, which builds a CrackNetwork and reads PAPER_WORKSPACE from
-    # scenario.py.  The demo belongs with the generator (a
-    # cracks.generator.demo_scenario), but cli.py, doublecover/__init__.py and
-    # plotting/plan.py call Scenario.default_demo and are not for the tests
-    # branch to change; moving CrackNetwork out of scenario.py instead would
-    # collide with the input-validation work there.  Delete this entry with
-    # that move.
-    frozenset({"doublecover.cracks.generator", "doublecover.scenario"}),
-]
+EXPECTED_CYCLES: list[frozenset[str]] = []
 
 
 def module_name(path: Path, root: Path = SRC) -> str:

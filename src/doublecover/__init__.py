@@ -4,7 +4,7 @@ N robots sense a whole workspace with a wide footprint (radius ``r``) and, in
 the same mission, service every crack in it with a narrow tool (radius ``a``).
 
 >>> import doublecover as dc
->>> scenario = dc.Scenario.default_demo(seed=1)
+>>> scenario = dc.demo_scenario(seed=1)
 >>> plan = dc.plan(scenario, planner="hcmr")
 >>> plan.metrics["sensor_coverage"] >= 0.99
 True
@@ -12,6 +12,7 @@ True
 
 from __future__ import annotations
 
+from doublecover.cracks.generator import demo_scenario
 from doublecover.errors import (
     DoubleCoverError,
     InfeasiblePlanError,
@@ -29,6 +30,7 @@ __all__ = [
     "Plan",
     "RobotParams",
     "Scenario",
+    "demo_scenario",
     "SolverError",
     "TeamParams",
     "plan",

@@ -233,10 +233,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from doublecover.cracks.generator import demo_scenario
     from doublecover.pipeline import plan
 
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
-    sc = Scenario.default_demo(seed=args.seed, n_robots=args.robots)
+    sc = demo_scenario(seed=args.seed, n_robots=args.robots)
     result = plan(sc, planner=args.planner, seed=args.seed)
     with _writing_into(Path(args.out)):
         write_plan_outputs(result, files)

@@ -298,16 +298,6 @@ class Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    @classmethod
-    def default_demo(cls, *, seed: int = 7, n_robots: int = 3) -> Scenario:
-        """The built-in demo: a generated density-80 uniform map on the paper's site."""
-        from doublecover.cracks.generator import generate_crack_network
-
-        ws = cls.rectangle(*PAPER_WORKSPACE)
-        cracks = generate_crack_network(ws, density=80, distribution="uniform", rng=seed)
-        return cls(workspace=ws, cracks=cracks, team=TeamParams(n_robots=n_robots),
-                   name=f"demo-u80-seed{seed}")
-
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready description (workspace exterior, cracks, parameters)."""
         return {

@@ -77,9 +77,12 @@ from doublecover.scenario import (
     PAPER_WORKSPACE,
     CrackNetwork,
     RobotParams,
+    Scenario,
+    TeamParams,
 )
 
-__all__ = ["generate_crack_network", "target_length", "DATASET_SIGMA", "CALIBRATION"]
+__all__ = ["generate_crack_network", "target_length", "demo_scenario", "DATASET_SIGMA",
+           "CALIBRATION"]
 
 _DENSITIES = np.array([35.0, 45.0, 50.0, 65.0, 80.0, 90.0, 95.0, 100.0])
 
@@ -290,3 +293,18 @@ def _walk(start: np.ndarray, heading: float, length: float, kappa_b: float,
     if first_out < 3:
         return None
     return xy[:first_out]
+
+
+def demo_scenario(*, seed: int = 7, n_robots: int = 3) -> Scenario:
+    """The built-in demo: a generated density-80 uniform map on the paper's site.
+
+    Examples
+    --------
+    >>> sc = demo_scenario(seed=1)
+    >>> sc.name, sc.team.n_robots
+    ('demo-u80-seed1', 3)
+    """
+    ws = Scenario.rectangle(*PAPER_WORKSPACE)
+    cracks = generate_crack_network(ws, density=80, distribution="uniform", rng=seed)
+    return Scenario(workspace=ws, cracks=cracks, team=TeamParams(n_robots=n_robots),
+                    name=f"demo-u80-seed{seed}")

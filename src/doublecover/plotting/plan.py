@@ -24,7 +24,7 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
     >>> import matplotlib
     >>> matplotlib.use("Agg")
     >>> import doublecover as dc
-    >>> artists = plot_plan(dc.plan(dc.Scenario.default_demo(), planner="g-mscc"))
+    >>> artists = plot_plan(dc.plan(dc.demo_scenario(), planner="g-mscc"))
     >>> len(artists) > 0
     True
     """

@@ -18,16 +18,11 @@ search is skipped (its moves are priced on n x n matrices).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from shapely.geometry import Polygon
 
+from doublecover.routing.chain import CONNECTION, HOP, Chain, Variant
 from doublecover.trajectory import Mode, Segment
-
-if TYPE_CHECKING:
-    from doublecover.routing.realise import Chain
-    from doublecover.routing.realise import _Variant as Variant
 
 #: Most works (lanes and crack edges) the work-level polish takes on.
 MAX_WORKS = 1500
@@ -237,7 +232,6 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
 
     Examples
     --------
-    >>> from doublecover.routing.realise import CONNECTION, Chain
     >>> lanes = [Segment(Mode.EXPLORE, np.array([[x, 0.0], [x, 1.0]])) for x in (0, 2, 1, 3)]
     >>> joints = [Segment(Mode.TRANSIT, np.vstack([a.xy[-1], b.xy[0]]))
     ...           for a, b in zip(lanes, lanes[1:] + lanes[:1])]
@@ -246,8 +240,6 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
     (13.049, 10.0)
     """
     from doublecover.graphs import free_path
-    from doublecover.routing.realise import CONNECTION, HOP, Chain
-
     n = len(chain.works)
     if n < 4 or n > MAX_WORKS:
         return chain
@@ -321,8 +313,6 @@ def polish_open(works: list[Segment], joints: list[Segment], kinds: list[str],
     may move.  Same joint rules as :func:`polish_works`.
     """
     from doublecover.graphs import free_path
-    from doublecover.routing.realise import CONNECTION, HOP
-
     n = len(works)
     if n < 3 or n > MAX_WORKS:
         return works, joints, kinds

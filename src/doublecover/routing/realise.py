@@ -15,8 +15,6 @@ into a cycle, which :mod:`doublecover.routing.split` cuts into robot paths.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import networkx as nx
@@ -35,67 +33,16 @@ from doublecover.decomposition import (
     sweeps,
 )
 from doublecover.graphs import CELL, CRACK, TRANSIT, free_path
+from doublecover.routing.chain import (
+    CONNECTION,
+    HOP,
+    TRANSIT_JOINT,
+    Chain,
+    Tour,
+)
+from doublecover.routing.chain import Variant as _Variant
 from doublecover.routing.polish import or_opt_items, polish_works
-from doublecover.scenario import RobotParams
 from doublecover.trajectory import Mode, Segment
-
-#: Joint kinds: a hop between lanes of one cell (part of the sweep), a
-#: connection (a discontinuity the tour forced), a transit (a matching
-#: edge of G_sim, realised as a straight move).
-HOP, CONNECTION, TRANSIT_JOINT = "hop", "connection", "transit"
-
-Tour = Sequence[tuple[int, int, int]]
-
-
-@dataclass(frozen=True)
-class Chain:
-    """A closed trajectory as alternating work segments and joints.
-
-    Attributes
-    ----------
-    works : tuple of Segment
-        Lanes (explore) and crack edges (service), in tour order.
-    joints : tuple of Segment
-        ``joints[k]`` (transit or explore mode, possibly of zero length) goes
-        from the end of ``works[k]`` to the start of ``works[(k + 1) % n]``.
-    joint_kinds : tuple of str
-        ``"hop"``, ``"connection"`` or ``"transit"`` for each joint.
-    """
-
-    works: tuple[Segment, ...]
-    joints: tuple[Segment, ...]
-    joint_kinds: tuple[str, ...]
-
-    def __len__(self) -> int:
-        return len(self.works)
-
-    @property
-    def length(self) -> float:
-        """Length of the closed trajectory [m]."""
-        return float(sum(s.length for s in self.works) + sum(s.length for s in self.joints))
-
-    def connection_lengths(self) -> np.ndarray:
-        """(n,) length of each joint that is a connection, 0 for other joints [m]."""
-        return np.array([j.length if k == CONNECTION else 0.0
-                         for j, k in zip(self.joints, self.joint_kinds, strict=True)])
-
-    def durations(self, robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
-        """Nominal durations of works and joints, two (n,) arrays [s]."""
-        return (np.array([s.duration(robot) for s in self.works]),
-                np.array([s.duration(robot) for s in self.joints]))
-
-
-@dataclass(frozen=True)
-class _Variant:
-    start: np.ndarray
-    end: np.ndarray
-    works: tuple[Segment, ...]
-    hops: tuple[Segment, ...]  # len(works) - 1 hops inside the item
-
-    @property
-    def inner(self) -> float:
-        """Length of the hops inside the item [m]; the works are alike in every variant."""
-        return float(sum(h.length for h in self.hops))
 
 
 def _cell_variants(cell: Cell, edge_id: int) -> list[_Variant]:
