@@ -102,6 +102,10 @@ def add_bench_parser(sub: Any) -> None:
     tp.add_argument("--maps", nargs="+", choices=TABLE1_LABELS, default=list(TABLE1_LABELS),
                     help="Table I maps to run (default: all four)")
     tp.add_argument("--robots", type=int, default=3, help="team size (default: 3)")
+    tp.add_argument("--paper-conditions", action="store_true",
+                    help="the paper's published setting: per-cell lanes r sqrt(2) apart, "
+                         "baselines realised as traversed, no merging or polish; the report "
+                         "says whether the paper's margins reproduce")
 
     dp = bsub.add_parser("density", help="the paper's Fig. 9 on every shared map")
     _sweep_flags(dp)
@@ -167,7 +171,8 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.bench == "table1":
         out = _prepare_out(args, "table1.csv")
         files = suites.run_table1(out, labels=args.maps, planners=args.planners,
-                                  n_robots=args.robots, seed=args.seed, opts=opts)
+                                  n_robots=args.robots, seed=args.seed, opts=opts,
+                                  paper_conditions=args.paper_conditions)
     elif args.bench == "density":
         out = _prepare_out(args, "density.csv")
         files = suites.run_density(out, planners=args.planners, robots=args.teams,

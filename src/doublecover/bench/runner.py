@@ -127,6 +127,9 @@ class RunSpec:
         Also plan a second time under tracemalloc and report the peak.
     plan_dir : str or None
         Write the plan's JSON there (for figures).
+    paper_conditions : bool
+        Prepare and realise in the paper's published setting
+        (:func:`doublecover.pipeline.prepare`).
     """
 
     map_ref: str
@@ -136,11 +139,13 @@ class RunSpec:
     seed: int = 0
     measure_memory: bool = False
     plan_dir: str | None = None
+    paper_conditions: bool = False
 
     @property
     def key(self) -> str:
         """Unique, sortable identity of the run."""
-        return f"{self.map_ref}|{self.planner}|N{self.n_robots}|s{self.seed}"
+        paper = "|paper" if self.paper_conditions else ""
+        return f"{self.map_ref}|{self.planner}|N{self.n_robots}|s{self.seed}{paper}"
 
     def plan_path(self) -> Path | None:
         if self.plan_dir is None:
@@ -217,18 +222,20 @@ def _mosaic(dist: str, dens: str, seed: str, k_text: str) -> Scenario:
                     cracks=CrackNetwork(tuple(polylines)), name=f"gen-{dist}-{dens}-x{k * k}")
 
 
-def _prepared(map_ref: str) -> tuple[Any, Any, dict[str, float]]:
+def _prepared(map_ref: str, paper_conditions: bool = False
+              ) -> tuple[Any, Any, dict[str, float]]:
     """(scenario, Prepared, extract timings), cached per process for the last few maps."""
     from doublecover.pipeline import prepare
 
+    key = f"{map_ref}|paper" if paper_conditions else map_ref
     with _CACHE_LOCK:
-        hit = _CACHE.get(map_ref)
+        hit = _CACHE.get(key)
     if hit is not None:
         return hit
     sc, extra = load_map(map_ref)
-    value = (sc, prepare(sc), extra)
+    value = (sc, prepare(sc, paper_conditions=paper_conditions), extra)
     with _CACHE_LOCK:
-        _CACHE[map_ref] = value
+        _CACHE[key] = value
         while len(_CACHE) > _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
     return value
@@ -272,16 +279,17 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
             # Scaling runs time the whole pipeline from the polylines, uncached.
             sc, extra = load_map(spec.map_ref)
             sc = sc.replace(team=TeamParams(n_robots=spec.n_robots, alpha=sc.team.alpha))
-            prep = prepare(sc)
+            paper = spec.paper_conditions
+            prep = prepare(sc, paper_conditions=paper)
             result = _plan(sc, prep, spec.planner, spec.seed, extra)
             tracemalloc.start()
             try:
-                _plan(sc, prepare(sc), spec.planner, spec.seed, extra)
+                _plan(sc, prepare(sc, paper_conditions=paper), spec.planner, spec.seed, extra)
                 row["peak_mem_mb"] = tracemalloc.get_traced_memory()[1] / 2**20
             finally:
                 tracemalloc.stop()
         else:
-            sc, prep, extra = _prepared(spec.map_ref)
+            sc, prep, extra = _prepared(spec.map_ref, spec.paper_conditions)
             team = TeamParams(n_robots=spec.n_robots, alpha=sc.team.alpha)
             sc = sc.replace(team=team)
             prep = Prepared(dataclasses.replace(

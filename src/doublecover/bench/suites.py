@@ -73,10 +73,45 @@ def _f(row: Mapping[str, Any], key: str) -> float:
 # ================================================================= Table I
 
 def table1_specs(labels: Sequence[str], planners: Sequence[str], *, n_robots: int = 3,
-                 seed: int = 0, plan_dir: str | None = None) -> list[RunSpec]:
+                 seed: int = 0, plan_dir: str | None = None,
+                 paper_conditions: bool = False) -> list[RunSpec]:
     """Runs of Table I: every planner on every chosen map."""
-    return [RunSpec(f"shared:{TABLE1_MAPS[lab]}", lab, pl, n_robots, seed, plan_dir=plan_dir)
+    return [RunSpec(f"shared:{TABLE1_MAPS[lab]}", lab, pl, n_robots, seed, plan_dir=plan_dir,
+                    paper_conditions=paper_conditions)
             for lab in labels for pl in planners]
+
+
+#: The paper's headline margins of HCMR over the best baseline (abstract).
+PAPER_MARGINS = {"path": 0.100, "time": 0.169}
+
+
+def margins_markdown(rows: Sequence[Mapping[str, Any]], labels: Sequence[str],
+                     planners: Sequence[str], *, against: Sequence[str],
+                     extra: Sequence[str] = ()) -> list[str]:
+    """HCMR's margins over the best of ``against``, over each, and over each of ``extra``."""
+    by = {(r["planner"], r["label"]): r for r in rows if r.get("status") == "ok"}
+    if "hcmr" not in planners:
+        return []
+    lines = ["## HCMR's margins (1 - HCMR / other; positive: HCMR better)", "",
+             "Best baseline: the best of the paper's baselines (G-mSCC, S-mSCC, mGreedy) "
+             "per map; the paper's column is its headline claim over them.", "",
+             "| against | metric | " + " | ".join(labels) + " | mean | paper |",
+             "|---|---|" + "---:|" * (len(labels) + 2)]
+    others = [p for p in against if p in planners and p != "hcmr"]
+    for who in ["best baseline", *others, *[p for p in extra if p in planners]]:
+        for metric, key in (("path", "total_path_length_m"), ("time", "task_time_s")):
+            vals = []
+            for lab in labels:
+                h = by.get(("hcmr", lab))
+                pool = others if who == "best baseline" else [who]
+                ref = [_f(by[(p, lab)], key) for p in pool if (p, lab) in by]
+                vals.append(1.0 - _f(h, key) / min(ref) if h is not None and ref else math.nan)
+            mean = float(np.nanmean(vals)) if not all(math.isnan(v) for v in vals) else math.nan
+            paper = f"{PAPER_MARGINS[metric]:.1%}" if who == "best baseline" else ""
+            lines.append(f"| {who} | {metric} | " + " | ".join(
+                "-" if math.isnan(v) else f"{v:.1%}" for v in vals)
+                + f" | {'-' if math.isnan(mean) else f'{mean:.1%}'} | {paper} |")
+    return [*lines, ""]
 
 
 def _fmt(v: float, digits: int) -> str:
@@ -84,7 +119,7 @@ def _fmt(v: float, digits: int) -> str:
 
 
 def table1_markdown(rows: Sequence[Mapping[str, Any]], labels: Sequence[str],
-                    planners: Sequence[str]) -> str:
+                    planners: Sequence[str], *, paper_conditions: bool = False) -> str:
     """Table I as Markdown: our rows and the paper's reference rows, per metric block."""
     by = {(r["planner"], r["label"]): r for r in rows if r.get("status") == "ok"}
     blocks = [
@@ -100,8 +135,12 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]], labels: Sequence[str],
         ("Task time / lower bound", "time_to_lower_bound", 2, 1.0, None),
         ("Connection length [m]", "connection_length_m", 2, 1.0, None),
     ]
-    lines = ["# Table I: three-robot double coverage on four crack maps", "",
-             SETUP_NOTE, "",
+    n_robots = next((int(r["n_robots"]) for r in rows if r.get("status") == "ok"), 3)
+    conditions = (PAPER_CONDITIONS_NOTE if paper_conditions else
+                  "This project's conditions: one lane family over the site, lanes at most "
+                  "1.9 r apart, optimal sweep corners, merged cell runs, polish.")
+    lines = [f"# Table I: double coverage on four crack maps, N = {n_robots}", "",
+             SETUP_NOTE, "", conditions, "",
              "Maps: " + ", ".join(f"{lab} = `{TABLE1_MAPS[lab]}`" for lab in labels) + ".", "",
              machine_line(), ""]
     for title, key, digits, scale, paper_key in blocks:
@@ -126,6 +165,8 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]], labels: Sequence[str],
                                                for _, r in lb) + " |",
               "| crack length [m] | " + " | ".join(_fmt(_f(r, "crack_length_m"), 2) if r else "-"
                                                   for _, r in lb) + " |", ""]
+    paper_four = [p for p in ("g-mscc", "s-mscc", "mgreedy") if p in planners]
+    lines += margins_markdown(rows, labels, planners, against=paper_four, extra=["lawnmower"])
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         lines += ["## Failed runs", ""] + [f"- `{r['key']}`: {r['error']}" for r in failed] + [""]
@@ -134,7 +175,8 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]], labels: Sequence[str],
 
 def run_table1(out: Path, *, labels: Sequence[str] = TABLE1_LABELS,
                planners: Sequence[str] | None = None, n_robots: int = 3, seed: int = 0,
-               opts: SweepOptions = SweepOptions()) -> dict[str, Path]:
+               opts: SweepOptions = SweepOptions(),
+               paper_conditions: bool = False) -> dict[str, Path]:
     """``doublecover bench table1``: table1.csv, table1.md, fig8.png and plans/."""
     from doublecover.bench.runner import paper_planners
     from doublecover.plotting.bench import save_plan_grid
@@ -143,9 +185,10 @@ def run_table1(out: Path, *, labels: Sequence[str] = TABLE1_LABELS,
     planners = list(planners or paper_planners())
     files = {"csv": out / "table1.csv", "md": out / "table1.md", "png": out / "fig8.png"}
     specs = table1_specs(labels, planners, n_robots=n_robots, seed=seed,
-                         plan_dir=str(out / "plans"))
+                         plan_dir=str(out / "plans"), paper_conditions=paper_conditions)
     report = _run(specs, files["csv"], opts, "table1")
-    files["md"].write_text(table1_markdown(report.rows, labels, planners), encoding="utf-8")
+    files["md"].write_text(table1_markdown(report.rows, labels, planners,
+                                           paper_conditions=paper_conditions), encoding="utf-8")
     plans: dict[tuple[str, str], Plan] = {}
     for s in specs:
         p = s.plan_path()
@@ -157,6 +200,14 @@ def run_table1(out: Path, *, labels: Sequence[str] = TABLE1_LABELS,
                  "task_time_s": float(row["task_time_s"])})
     save_plan_grid(plans, planners, labels, files["png"])
     return files
+
+
+PAPER_CONDITIONS_NOTE = (
+    "The paper's conditions (`--paper-conditions`): lanes per cell, r sqrt(2) apart (the "
+    "SCC reference code's spacing), the baselines' tours realised as Hierholzer yields "
+    "them (each cell swept in its traversal direction from a fixed corner, no choice of "
+    "variants), no merged cell runs, no polish; HCMR's regulated tours keep the optimal "
+    "realisation, which is what Morse boundedness is for.")
 
 
 # ================================================================= Fig. 9
