@@ -19,8 +19,6 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, Polygon, box
-from tests.conftest import crackmap_paths
-from tests.strategies import WORKSPACE, crack_networks
 
 from doublecover.cracks.generator import generate_crack_network
 from doublecover.graphs import CRACK
@@ -35,6 +33,8 @@ from doublecover.routing.lawnmower import (
 )
 from doublecover.scenario import CrackNetwork, Scenario, TeamParams
 from doublecover.trajectory import Mode, Plan, Segment
+from shared_maps import crackmap_paths
+from strategies import WORKSPACE, crack_networks
 
 #: Strips are balanced on planned time, but a strip's time moves in steps: a
 #: whole lane (a band more or less) or a whole crack edge (it changes owner at
