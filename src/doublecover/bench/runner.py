@@ -51,6 +51,7 @@ KEY_COLUMNS = ["key", "map", "label", "distribution", "density", "area_factor", 
 METRIC_COLUMNS = [
     "status", "error", "total_path_length_m", "task_time_s", "sensor_coverage",
     "filling_coverage", "conflicts", "conflicts_exploration", "connection_length_m",
+    "exploration_length_m", "exploration_to_ideal",
     "lower_bound_path_m", "lower_bound_time_s", "path_to_lower_bound", "time_to_lower_bound",
     "service_length_m", "crack_length_m", "free_area_m2", "workspace_area_m2",
     "n_crack_edges", "n_cells", "min_robot_time_s", "max_robot_path_m",

@@ -367,6 +367,27 @@ def _sorted(lanes: Sequence[np.ndarray]) -> Lanes:
     return tuple(sorted(lanes, key=lambda ln: (float(ln[0, 0]), float(ln[0, 1]))))
 
 
+def _layout_score(lane_sets: Sequence[Lanes]) -> float:
+    """Lane length plus the moves of the shortest open path through all lanes.
+
+    The path is found as the planners' polish orders pieces
+    (:func:`doublecover.routing.ordering.order_ends`): a layout whose lanes
+    can be driven in a short order wins, not only one with short lanes.
+    """
+    from doublecover.routing.ordering import order_ends
+
+    lanes = [ln for ls in lane_sets for ln in ls]
+    if not lanes:
+        return 0.0
+    ends = np.array([p for ln in lanes for p in (ln[0], ln[1])])
+    D = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
+    order, rev = order_ends(D)
+    st = np.where(rev[:, None] == 1, ends[2 * order + 1], ends[2 * order])
+    en = np.where(rev[:, None] == 1, ends[2 * order], ends[2 * order + 1])
+    moves = float(np.linalg.norm(en[:-1] - st[1:], axis=1).sum())
+    return moves + sum(lane_length(ln) for ln in lanes)
+
+
 def _sweep_cost(lanes: Lanes) -> float:
     """Length of the shortest boustrophedon through ``lanes`` in x order, straight hops [m]."""
     if not lanes:
@@ -442,7 +463,7 @@ def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: flo
         for longest in (True, False):
             pruned = [_sorted(ls) for ls in
                       prune_shared(sets, free, r=r, trim=TRIM, longest_first=longest)]
-            score = sum(_sweep_cost(ls) for ls in pruned)
+            score = _layout_score(pruned)
             if best is None or score < best[0] - 1e-9:
                 best = (score, pruned, spacing, first)
     assert best is not None

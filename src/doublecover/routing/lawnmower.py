@@ -102,7 +102,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import networkx as nx
-import numba
 import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
@@ -111,6 +110,7 @@ from doublecover.decomposition import GRID, H_MAX_FRACTION, MAX_BISECT, QUAD_SEG
 from doublecover.graphs import CRACK, _match_odd_vertices, free_path, polyline_length
 from doublecover.routing import PlanningProblem, RoutingResult
 from doublecover.routing.baselines import bisect_borders, vertical_strip
+from doublecover.routing.ordering import order_ends
 from doublecover.routing.split import assign_starts
 from doublecover.trajectory import Mode, RobotPath, Segment
 
@@ -136,12 +136,6 @@ SLIVER_FRACTION = 1.0 - 0.3 * R_MARGIN
 SLIVER_AREA = 1e-4
 #: Relative area a band may leave uncovered before it is bisected.
 COVER_RTOL = 1e-9
-#: Passes of the local search (each pass runs 2-opt and or-opt to the end).
-MAX_PASSES = 200
-#: Longest run of pieces or-opt moves.
-OR_OPT_MAX = 3
-#: Pieces the nearest-neighbour starts of the order search begin from.
-NN_STARTS = 6
 #: Sweeps of the border refinement over the places where strip times jump.
 REFINE_SWEEPS = 2
 #: Steps of each kind tried on either side of a border.
@@ -407,154 +401,12 @@ def _sim_crack_ids(problem: PlanningProblem) -> dict[int, int]:
 
 # ----------------------------------------------------------------- order
 
-def _tour_cost(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> float:
-    S, E = 2 * order + orient, 2 * order + 1 - orient
-    return float(D[E[:-1], S[1:]].sum())
-
-
-@numba.njit(cache=True)
-def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> bool:
-    """For each i the best reversal of a run [i, j], applied in place; True if any."""
-    n = len(order)
-    improved = False
-    for i in range(n):
-        si = 2 * order[i] + orient[i]
-        le = 2 * order[i - 1] + 1 - orient[i - 1] if i > 0 else -1
-        best, best_j = -1e-9, -1
-        for j in range(i, n):
-            ej = 2 * order[j] + 1 - orient[j]
-            d = 0.0
-            if i > 0:
-                d += D[le, ej] - D[le, si]
-            if j < n - 1:
-                sn = 2 * order[j + 1] + orient[j + 1]
-                d += D[si, sn] - D[ej, sn]
-            if d < best:
-                best, best_j = d, j
-        if best_j >= 0:
-            a, b = i, best_j
-            while a < b:
-                order[a], order[b] = order[b], order[a]
-                orient[a], orient[b] = orient[b], orient[a]
-                a += 1
-                b -= 1
-            for k in range(i, best_j + 1):
-                orient[k] = 1 - orient[k]
-            improved = True
-    return improved
-
-
-@numba.njit(cache=True)
-def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int) -> bool:
-    """Move runs of 1..max_run pieces to their best slot, either way round, in place.
-
-    A slot is named by the original index ``p`` of the piece it follows (-1:
-    the front).  True when some run was moved.
-    """
-    n = len(order)
-    improved = False
-    new_order = np.empty_like(order)
-    new_orient = np.empty_like(orient)
-    for length in range(1, min(max_run, n - 1) + 1):
-        for i in range(n - length + 1):
-            last = i + length - 1
-            s_first = 2 * order[i] + orient[i]
-            e_last = 2 * order[last] + 1 - orient[last]
-            gain = 0.0
-            if i > 0:
-                gain += D[2 * order[i - 1] + 1 - orient[i - 1], s_first]
-            if last < n - 1:
-                gain += D[e_last, 2 * order[last + 1] + orient[last + 1]]
-            if i > 0 and last < n - 1:
-                gain -= D[2 * order[i - 1] + 1 - orient[i - 1],
-                          2 * order[last + 1] + orient[last + 1]]
-            best, best_p, best_rev = -1e-9, -2, False
-            for p in range(-1, n):
-                if i - 1 <= p <= last:
-                    continue
-                pe = 2 * order[p] + 1 - orient[p] if p >= 0 else -1
-                ns = 2 * order[p + 1] + orient[p + 1] if p + 1 < n else -1
-                base = D[pe, ns] if (pe >= 0 and ns >= 0) else 0.0
-                for rev in (False, True):
-                    first, final = (e_last, s_first) if rev else (s_first, e_last)
-                    add = -base
-                    if pe >= 0:
-                        add += D[pe, first]
-                    if ns >= 0:
-                        add += D[final, ns]
-                    if add - gain < best:
-                        best, best_p, best_rev = add - gain, p, rev
-            if best_p == -2:
-                continue
-            t = 0
-            for q in range(-1, n):
-                if i <= q <= last:
-                    continue
-                if q >= 0:
-                    new_order[t] = order[q]
-                    new_orient[t] = orient[q]
-                    t += 1
-                if q == best_p:
-                    for m in range(length):
-                        src = last - m if best_rev else i + m
-                        new_order[t] = order[src]
-                        new_orient[t] = 1 - orient[src] if best_rev else orient[src]
-                        t += 1
-            order[:] = new_order
-            orient[:] = new_orient
-            improved = True
-    return improved
-
-
-def _improve(D: np.ndarray, order: np.ndarray, orient: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
-    order, orient = order.astype(np.int64), orient.astype(np.int64)
-    for _ in range(MAX_PASSES):
-        moved = _two_opt(D, order, orient)
-        moved = _or_opt(D, order, orient, OR_OPT_MAX) or moved
-        if not moved:
-            break
-    return order, orient
-
-
-def _orient_greedily(D: np.ndarray, order: np.ndarray) -> np.ndarray:
-    orient = np.zeros(len(order), dtype=np.int64)
-    for t in range(1, len(order)):
-        prev_end = 2 * order[t - 1] + 1 - orient[t - 1]
-        p = order[t]
-        orient[t] = int(D[prev_end, 2 * p + 1] < D[prev_end, 2 * p])
-    return orient
-
-
-@numba.njit(cache=True)
-def _nearest_neighbour(D: np.ndarray, first: int, flip: int) -> tuple[np.ndarray, np.ndarray]:
-    """The chain that always drives to the nearest free piece end, from ``first``."""
-    n = D.shape[0] // 2
-    order = np.empty(n, dtype=np.int64)
-    orient = np.empty(n, dtype=np.int64)
-    free = np.ones(n, dtype=np.bool_)
-    order[0], orient[0] = first, flip
-    free[first] = False
-    for t in range(1, n):
-        here = 2 * order[t - 1] + 1 - orient[t - 1]
-        best, bp, bo = np.inf, -1, 0
-        for p in range(n):
-            if not free[p]:
-                continue
-            for o in range(2):
-                d = D[here, 2 * p + o]
-                if d < best:
-                    best, bp, bo = d, p, o
-        order[t], orient[t] = bp, bo
-        free[bp] = False
-    return order, orient
-
-
 def order_pieces(pieces: Sequence[Piece], D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Order and direction of the pieces minimising the total connection length.
 
     Starts: the given order (each piece turned to the nearer end) and the
-    nearest-neighbour chains from up to :data:`NN_STARTS` pieces, either way
+    nearest-neighbour chains from up to
+    :data:`~doublecover.routing.ordering.NN_STARTS` pieces, either way
     round; each is improved by 2-opt and or-opt, and the shortest is kept.
 
     Parameters
@@ -581,21 +433,7 @@ def order_pieces(pieces: Sequence[Piece], D: np.ndarray) -> tuple[np.ndarray, np
     >>> [float(lanes[i].lane_x) for i in order]
     [0.0, 1.0, 2.0]
     """
-    n = len(pieces)
-    if n <= 1:
-        return np.arange(n), np.zeros(n, dtype=np.int64)
-    base = np.arange(n, dtype=np.int64)
-    starts = [(base, _orient_greedily(D, base))]
-    firsts = np.unique(np.linspace(0, n - 1, min(n, NN_STARTS)).round().astype(np.int64))
-    starts += [_nearest_neighbour(D, int(f), o) for f in firsts for o in (0, 1)]
-    best: tuple[float, np.ndarray, np.ndarray] | None = None
-    for order, orient in starts:
-        order, orient = _improve(D, order, orient)
-        cost = _tour_cost(D, order, orient)
-        if best is None or cost < best[0] - 1e-12:
-            best = (cost, order, orient)
-    assert best is not None
-    return best[1], best[2]
+    return order_ends(D)
 
 
 # ----------------------------------------------------------------- strips

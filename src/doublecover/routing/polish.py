@@ -22,6 +22,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from doublecover.routing.chain import CONNECTION, HOP, Chain, Variant
+from doublecover.routing.ordering import order_ends
 from doublecover.trajectory import Mode, Segment
 
 #: Most works (lanes and crack edges) the work-level polish takes on.
@@ -278,36 +279,14 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
     return out if out.length < chain.length - 1e-9 else chain
 
 
-def _open_two_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> bool:
-    """One best-improvement 2-opt move on an open path of works; True if it moved."""
-    n = len(order)
-    st = np.where(flip[order, None], e[order], s[order])
-    en = np.where(flip[order, None], s[order], e[order])
-    old = np.append(np.linalg.norm(en[:-1] - st[1:], axis=1), 0.0)  # no joint after the last
-    # delta[i + 1, j]: reverse positions i+1 .. j; row 0 stands for i = -1 (a prefix).
-    before_end = np.vstack([np.full((1, 2), np.nan), en[:-1]])  # end of the work before i+1
-    join_in = np.linalg.norm(before_end[:, None, :] - en[None, :, :], axis=2)  # to end j
-    join_in = np.where(np.isnan(join_in), 0.0, join_in)
-    after = np.vstack([st[1:], np.full((1, 2), np.nan)])  # start of the work after j
-    join_out = np.linalg.norm(st[:, None, :] - after[None, :, :], axis=2)  # start i+1 to it
-    join_out = np.where(np.isnan(join_out), 0.0, join_out)
-    old_in = np.append(0.0, old[:-1])  # joint into position i+1
-    delta = join_in + join_out - old_in[:, None] - old[None, :]
-    delta[np.tril_indices(n)] = np.inf  # need i+1 < j (a stretch of at least two works)
-    k = int(np.argmin(delta))
-    a, j = divmod(k, n)
-    if not delta[a, j] < -1e-9:
-        return False
-    stretch = order[a:j + 1]
-    flip[stretch] = ~flip[stretch]
-    order[a:j + 1] = stretch[::-1]
-    return True
-
-
 def polish_open(works: list[Segment], joints: list[Segment], kinds: list[str],
                 workspace: Polygon | None = None
                 ) -> tuple[list[Segment], list[Segment], list[str]]:
-    """One robot's open path of works, reordered by 2-opt where that shortens it.
+    """One robot's open path of works, reordered where that shortens it.
+
+    The order comes from :func:`doublecover.routing.ordering.order_ends` (the
+    given order and nearest-neighbour chains, each improved by 2-opt and
+    or-opt), on straight moves.
 
     ``joints[i]`` joins ``works[i]`` to ``works[i + 1]``; either end of the path
     may move.  Same joint rules as :func:`polish_works`.
@@ -316,13 +295,12 @@ def polish_open(works: list[Segment], joints: list[Segment], kinds: list[str],
     n = len(works)
     if n < 3 or n > MAX_WORKS:
         return works, joints, kinds
-    s = np.array([w.xy[0] for w in works])
-    e = np.array([w.xy[-1] for w in works])
-    order = list(range(n))
+    ends = np.array([p for w in works for p in (w.xy[0], w.xy[-1])])
+    D = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
+    idx, rev = order_ends(D)
+    order = [int(k) for k in idx]
     flip = np.zeros(n, dtype=bool)
-    for _ in range(MAX_MOVES):
-        if not _open_two_opt(s, e, order, flip):
-            break
+    flip[idx] = rev.astype(bool)
     if order == list(range(n)) and not flip.any():
         return works, joints, kinds
     convex = workspace is None or workspace.equals(workspace.convex_hull)
