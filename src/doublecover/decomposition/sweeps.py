@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
+from shapely.geometry import LineString, Point
 
 from doublecover.decomposition.lanes import slice_of
 from doublecover.decomposition.types import Cell
@@ -37,6 +39,11 @@ def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
 
 def cell_hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The hop from lane end ``p`` to the next lane's start ``q``, inside the cell, (K, 2) [m]."""
+    straight = np.vstack([p, q])
+    # Most hops are straight: one prepared covers test spares the slice walk.
+    shapely.prepare(cell.polygon)
+    if cell.polygon.covers(LineString(straight) if not np.array_equal(p, q) else Point(p)):
+        return straight
     return np.vstack([p, *_hop(cell, p, q), q])
 
 

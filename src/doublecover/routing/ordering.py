@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["order_ends"]
+__all__ = ["improve_order", "order_ends"]
 
 #: Passes of the local search (each pass runs 2-opt and or-opt to the end).
 MAX_PASSES = 200
@@ -165,6 +165,12 @@ def _nearest_neighbour(D: np.ndarray, first: int, flip: int) -> tuple[np.ndarray
         order[t], orient[t] = bp, bo
         free[bp] = False
     return order, orient
+
+
+def improve_order(D: np.ndarray, order: np.ndarray, reverse: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """2-opt and or-opt from a given open path (order, reverse) until neither helps."""
+    return _improve(D, np.asarray(order), np.asarray(reverse))
 
 
 def order_ends(D: np.ndarray, *, keep_first: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -22,7 +22,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from doublecover.routing.chain import CONNECTION, HOP, Chain, Variant
-from doublecover.routing.ordering import order_ends
+from doublecover.routing.ordering import improve_order, order_ends
 from doublecover.trajectory import Mode, Segment
 
 #: Most works (lanes and crack edges) the work-level polish takes on.
@@ -118,73 +118,6 @@ def _two_opt(order: list[int], var: list[int], items: list[list[Variant]],
     return order, var, moved
 
 
-def _work_two_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> bool:
-    """One best-improvement 2-opt move on works (position 0 fixed); True if it moved."""
-    n = len(order)
-    st = np.where(flip[order, None], e[order], s[order])
-    en = np.where(flip[order, None], s[order], e[order])
-    st_next = np.roll(st, -1, axis=0)
-    old = np.linalg.norm(en - st_next, axis=1)
-    # Reversing positions i+1 .. j joins end i to (old) end j and start i+1 to start j+1.
-    delta = (np.linalg.norm(en[:, None, :] - en[None, :, :], axis=2)
-             + np.linalg.norm(st_next[:, None, :] - st_next[None, :, :], axis=2)
-             - old[:, None] - old[None, :])
-    delta[np.tril_indices(n)] = np.inf
-    delta[:, n - 1] = np.inf
-    k = int(np.argmin(delta))
-    i, j = divmod(k, n)
-    if not delta[i, j] < -1e-9:
-        return False
-    stretch = order[i + 1:j + 1]
-    flip[stretch] = ~flip[stretch]
-    order[i + 1:j + 1] = stretch[::-1]
-    return True
-
-
-def _work_or_opt(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray,
-                 length: int = 1) -> bool:
-    """Or-opt moves of stretches of ``length`` works into their best gap and direction."""
-    moved = False
-    p = 1
-    while p + length <= len(order):
-        n = len(order)
-        seg = order[p:p + length]
-        prev, nxt = order[p - 1], order[(p + length) % n]
-        a_end = s[prev] if flip[prev] else e[prev]
-        b_start = e[nxt] if flip[nxt] else s[nxt]
-        ws = e[seg[0]] if flip[seg[0]] else s[seg[0]]
-        we = s[seg[-1]] if flip[seg[-1]] else e[seg[-1]]
-        gain = (np.linalg.norm(a_end - ws) + np.linalg.norm(we - b_start)
-                - np.linalg.norm(a_end - b_start))
-        rest = order[:p] + order[p + length:]
-        r = np.array(rest)
-        ends = np.where(flip[r, None], s[r], e[r])
-        nexts = np.roll(np.where(flip[r, None], e[r], s[r]), -1, axis=0)
-        base = np.linalg.norm(ends - nexts, axis=1)
-        fwd = np.linalg.norm(ends - ws, axis=1) + np.linalg.norm(we - nexts, axis=1) - base
-        bwd = np.linalg.norm(ends - we, axis=1) + np.linalg.norm(ws - nexts, axis=1) - base
-        g_f, g_b = int(np.argmin(fwd)), int(np.argmin(bwd))
-        rev = bwd[g_b] < fwd[g_f]
-        g, cost = (g_b, bwd[g_b]) if rev else (g_f, fwd[g_f])
-        if cost < gain - 1e-9:
-            if rev:
-                flip[seg] = ~flip[seg]
-                seg = seg[::-1]
-            order[:] = rest[:g + 1] + seg + rest[g + 1:]
-            moved = True
-        p += 1
-    return moved
-
-
-def _local_search(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> None:
-    """2-opt, then or-opt of stretches of one to three works, until neither helps."""
-    for _ in range(MAX_MOVES):
-        if _work_two_opt(s, e, order, flip):
-            continue
-        if not any([_work_or_opt(s, e, order, flip, length) for length in (1, 2, 3)]):
-            break
-
-
 def _closed_length(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> float:
     st = np.where(flip[order, None], e[order], s[order])
     en = np.where(flip[order, None], s[order], e[order])
@@ -246,9 +179,15 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
         return chain
     s = np.array([w.xy[0] for w in chain.works])
     e = np.array([w.xy[-1] for w in chain.works])
+    ends = np.column_stack([s, e]).reshape(-1, 2)
+    D = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
     best: tuple[float, list[int], np.ndarray] | None = None
     for order, flip in (_tour_start(n), _sweep_start(chain, s, e)):
-        _local_search(s, e, order, flip)
+        # The kernels improve an open path; the chain closes it again.
+        idx, rev = improve_order(D, np.array(order), flip.astype(np.int64))
+        order = [int(k) for k in idx]
+        flip = np.zeros(n, dtype=bool)
+        flip[idx] = rev.astype(bool)
         length = _closed_length(s, e, order, flip)
         if best is None or length < best[0] - 1e-9:
             best = (length, order, flip)
