@@ -64,6 +64,7 @@ generator stays below ``kappa_max`` by construction.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -173,6 +174,30 @@ def generate_crack_network(
     >>> round(net.length, 2)
     10.08
     """
+    sigma = _checked_settings(workspace, density=density, distribution=distribution,
+                              sigma=sigma, kappa_max=kappa_max)
+    minx, miny, maxx, maxy = workspace.bounds
+    size_text = f"{maxx - minx:.4g} m x {maxy - miny:.4g} m"
+    total = target_length(workspace, density, distribution)
+    _check_generated_size(workspace, total, density, size_text)
+    gen = np.random.default_rng(rng)
+    inner, margin = _inner_workspace(workspace, size_text)
+    n_primary = max(1, int(round(_interp_table(max(density, 35.0),
+                                               PRIMARY_CRACKS[distribution]))))
+    seed = _seeder(gen, inner, workspace.bounds, distribution=distribution, sigma=sigma)
+    cracks = _grow_cracks(gen, seed, inner, total=total, n_primary=n_primary,
+                          kappa_b=0.9 * kappa_max, distribution=distribution)
+    if not cracks:
+        raise InvalidScenarioError(
+            f"no crack fits: density {density:g} asks for {total:.3g} m of cracks on the "
+            f"{size_text} workspace, and a generated crack needs at least {2 * _STEP:g} m "
+            f"inside it, {margin:.3g} m from its edge")
+    return CrackNetwork(tuple(cracks))
+
+
+def _checked_settings(workspace: Polygon, *, density: float, distribution: str,
+                      sigma: float | None, kappa_max: float) -> float:
+    """Refuse bad generator settings; the seed sigma to use (its default filled in)."""
     if distribution not in CALIBRATION:
         raise InvalidScenarioError(
             f"distribution must be 'uniform' or 'gaussian', got {distribution!r}")
@@ -186,20 +211,25 @@ def generate_crack_network(
         sigma = DATASET_SIGMA[10]
     if not (math.isfinite(sigma) and sigma > 0):
         raise InvalidScenarioError(f"sigma must be a positive fraction, got {sigma}")
+    return sigma
+
+
+def _inner_workspace(workspace: Polygon, size_text: str) -> tuple[Polygon, float]:
+    """The workspace inset by the walks' margin (prepared), and that margin [m]."""
     minx, miny, maxx, maxy = workspace.bounds
-    size_text = f"{maxx - minx:.4g} m x {maxy - miny:.4g} m"
-    total = target_length(workspace, density, distribution)
-    _check_generated_size(workspace, total, density, size_text)
-    gen = np.random.default_rng(rng)
     margin = min(0.05, 0.02 * min(maxx - minx, maxy - miny))
     inner = workspace.buffer(-margin)
     if inner.is_empty:
         raise InvalidScenarioError(f"the workspace ({size_text}) is too small for generated cracks")
     shapely.prepare(inner)
-    n_primary = max(1, int(round(_interp_table(max(density, 35.0),
-                                               PRIMARY_CRACKS[distribution]))))
-    mean_len = total / (n_primary * (1.0 + 0.4 * CHILD_RATE[distribution]))
-    kappa_b = 0.9 * kappa_max
+    return inner, margin
+
+
+def _seeder(gen: np.random.Generator, inner: Polygon,
+            bounds: tuple[float, float, float, float], *, distribution: str,
+            sigma: float) -> Callable[[], np.ndarray]:
+    """Draws of crack seeds inside ``inner``: uniform over ``bounds`` or Gaussian."""
+    minx, miny, maxx, maxy = bounds
     centre = np.array([(minx + maxx) / 2, (miny + maxy) / 2])
     size = np.array([maxx - minx, maxy - miny])
 
@@ -213,6 +243,14 @@ def generate_crack_network(
                 return p
         raise InvalidScenarioError("could not place a crack seed inside the workspace")
 
+    return seed
+
+
+def _grow_cracks(gen: np.random.Generator, seed: Callable[[], np.ndarray], inner: Polygon, *,
+                 total: float, n_primary: int, kappa_b: float,
+                 distribution: str) -> list[np.ndarray]:
+    """Primary cracks and their children until their total length reaches ``total`` [m]."""
+    mean_len = total / (n_primary * (1.0 + 0.4 * CHILD_RATE[distribution]))
     cracks: list[np.ndarray] = []
     done = 0.0
     attempts = 0
@@ -225,26 +263,31 @@ def generate_crack_network(
             continue
         cracks.append(walk)
         done += _length(walk)
-        for _ in range(int(gen.poisson(CHILD_RATE[distribution]))):
-            if done >= total - 1e-12 or len(walk) < 10:
-                break
-            k = int(gen.integers(len(walk) // 10, len(walk) - len(walk) // 10))
-            k = min(max(k, 1), len(walk) - 2)
-            d = walk[k + 1] - walk[k - 1]
-            heading = math.atan2(d[1], d[0]) + gen.choice([-1.0, 1.0]) * math.radians(
-                float(gen.uniform(30.0, 75.0)))
-            c_len = min(_length(walk) * float(gen.uniform(0.2, 0.6)), total - done)
-            child = _walk(walk[k].copy(), heading, c_len, kappa_b, gen, inner,
-                          CURL[distribution])
-            if child is not None:
-                cracks.append(child)
-                done += _length(child)
-    if not cracks:
-        raise InvalidScenarioError(
-            f"no crack fits: density {density:g} asks for {total:.3g} m of cracks on the "
-            f"{size_text} workspace, and a generated crack needs at least {2 * _STEP:g} m "
-            f"inside it, {margin:.3g} m from its edge")
-    return CrackNetwork(tuple(cracks))
+        children, done = _children(walk, gen, inner, done=done, total=total, kappa_b=kappa_b,
+                                   distribution=distribution)
+        cracks += children
+    return cracks
+
+
+def _children(walk: np.ndarray, gen: np.random.Generator, inner: Polygon, *, done: float,
+              total: float, kappa_b: float,
+              distribution: str) -> tuple[list[np.ndarray], float]:
+    """Cracks branching off ``walk`` at 30-75 degrees, and the total length ``done`` after them."""
+    children: list[np.ndarray] = []
+    for _ in range(int(gen.poisson(CHILD_RATE[distribution]))):
+        if done >= total - 1e-12 or len(walk) < 10:
+            break
+        k = int(gen.integers(len(walk) // 10, len(walk) - len(walk) // 10))
+        k = min(max(k, 1), len(walk) - 2)
+        d = walk[k + 1] - walk[k - 1]
+        heading = math.atan2(d[1], d[0]) + gen.choice([-1.0, 1.0]) * math.radians(
+            float(gen.uniform(30.0, 75.0)))
+        c_len = min(_length(walk) * float(gen.uniform(0.2, 0.6)), total - done)
+        child = _walk(walk[k].copy(), heading, c_len, kappa_b, gen, inner, CURL[distribution])
+        if child is not None:
+            children.append(child)
+            done += _length(child)
+    return children, done
 
 
 def _check_generated_size(workspace: Polygon, total: float, density: float,
