@@ -1,0 +1,292 @@
+"""Raster crack maps: images and MATLAB skeletons to a crack network (DESIGN stage 1).
+
+Raster maps (``.png``, ``.jpg``, ``.jpeg``, ``.mat``) go through
+
+1. a binary crack mask: grey images are thresholded half-way between their
+   darkest and lightest value and the *minority* side is the crack, so both
+   dark-on-light and light-on-dark maps work; an alpha channel is composited
+   onto white first; for ``.mat`` files every non-zero entry is crack;
+2. :func:`skimage.morphology.skeletonize` (the shared PNGs draw anti-aliased
+   ~5 px lines, the ``.mat`` files are already 1-2 px thin);
+3. the pixel graph of the skeleton from :func:`skan.csr.skeleton_to_csgraph`
+   (8-connected, junction clusters reduced to their minimum spanning tree),
+   traced into paths between junctions and ends by
+   :mod:`doublecover.cracks.skeleton`.  ``skan.Skeleton``
+   builds the same paths, but its numba ``jitclass`` and path walker are not
+   cached on disk and cost ~2 s of JIT compilation on the first call of each
+   process; the pixel-graph kernels are cached, and tracing ~10^4 pixels in
+   Python takes ~20 ms, so the cold first call stays near the warm one;
+   before tracing, masks that are not crack drawings are refused within a
+   second or two (:func:`check_crack_mask`, then the skeleton's length):
+   more than :data:`~doublecover.scenario.MAX_IMAGE_PIXELS` pixels, more
+   than :data:`~doublecover.scenario.MAX_CRACK_FRACTION` of them crack, more
+   connected components than
+   :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE` per image side, or
+   a skeleton longer than :data:`~doublecover.scenario.MAX_SKELETON_SIDES`
+   image sides (noise images and photographs, whose tracing would take
+   minutes and gigabytes);
+4. spur pruning: a branch from a junction to a free end shorter than
+   ``min_spur`` is removed (repeatedly, never emptying a junction), as is any
+   connected fragment shorter than ``min_spur``;
+5. pixel centres (row, col) to metres, y up: ``x = x0 + (col + 0.5) s``,
+   ``y = y0 + (H - row - 0.5) s``.
+
+The placement follows the scale rules of :mod:`doublecover.cracks.io`
+(:func:`frame_for`).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from shapely.geometry import Polygon, box
+
+from doublecover.cracks.skeleton import _contract_junction_clusters, _prune, _trace_paths
+from doublecover.errors import InvalidScenarioError
+from doublecover.scenario import (
+    MAX_COMPONENTS_PER_SIDE,
+    MAX_CRACK_FRACTION,
+    MAX_IMAGE_PIXELS,
+    MAX_SKELETON_SIDES,
+    MIN_COMPONENT_LIMIT,
+    PAPER_WORKSPACE,
+    CrackNetwork,
+    RobotParams,
+)
+
+__all__ = ["check_crack_mask", "frame_for", "raster_to_network", "read_raster_mask",
+           "RasterFrame", "DEFAULT_MIN_SPUR"]
+
+_IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}
+_MAT_SUFFIXES = {".mat"}
+
+#: Default spur / fragment length [m]: the default robot's filling radius a
+#: (the CLI passes the configured ``robot.a``).
+DEFAULT_MIN_SPUR = RobotParams().a
+
+
+@dataclass(frozen=True)
+class RasterFrame:
+    """Placement of a ``W x H`` px canvas in the world.
+
+    Attributes
+    ----------
+    scale : float
+        Metres per pixel.
+    origin : (2,) float array [m]
+        World position of the canvas's lower-left corner.
+    workspace : shapely.Polygon
+        The workspace that goes with the map.
+    """
+
+    scale: float
+    origin: np.ndarray
+    workspace: Polygon
+
+    def to_world(self, rows: np.ndarray, cols: np.ndarray, height_px: int) -> np.ndarray:
+        """Pixel centres (row, col) to world ``(x, y)`` [m], row 0 at the top."""
+        x = self.origin[0] + (np.asarray(cols, float) + 0.5) * self.scale
+        y = self.origin[1] + (height_px - np.asarray(rows, float) - 0.5) * self.scale
+        return np.column_stack((x, y))
+
+
+def read_raster_mask(path: Path) -> np.ndarray:
+    """The boolean crack mask (True = crack) of an image or ``.mat`` file, shape (H, W)."""
+    if path.suffix.lower() in _MAT_SUFFIXES:
+        return _read_mat(path) != 0
+    return _image_mask(_read_image_grey(path), path.name)
+
+
+def _read_image_grey(path: Path) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+
+    # Pillow's decompression-bomb guard (a warning from 89 M pixels, an error
+    # from 179 M) is replaced by the explicit MAX_IMAGE_PIXELS.
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                _check_pixels(im.size[1], im.size[0], path.name)
+                im.load()
+                if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P"
+                                                      and "transparency" in im.info):
+                    rgba = im.convert("RGBA")
+                    white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
+                    im2 = Image.alpha_composite(white, rgba)
+                else:
+                    im2 = im
+                grey = np.asarray(im2.convert("L"), dtype=np.uint8)
+    except FileNotFoundError:
+        raise InvalidScenarioError(f"cannot read crack map {path}: no such file") from None
+    except Image.DecompressionBombError:
+        raise InvalidScenarioError(
+            f"{path.name} is too large: more than the limit of {MAX_IMAGE_PIXELS:,} pixels for "
+            "crack maps (downscale it and give --scale)") from None
+    except (OSError, UnidentifiedImageError, ValueError) as exc:
+        raise InvalidScenarioError(f"cannot read crack map {path}: {exc}") from None
+    return grey
+
+
+def _check_pixels(h_px: int, w_px: int, name: str) -> None:
+    if h_px * w_px > MAX_IMAGE_PIXELS:
+        raise InvalidScenarioError(
+            f"{name} is too large: {w_px} x {h_px} = {w_px * h_px:,} pixels, more than the "
+            f"limit of {MAX_IMAGE_PIXELS:,} for crack maps (downscale it and give --scale)")
+
+
+def check_crack_mask(mask: np.ndarray, name: str) -> None:
+    """Refuse a boolean raster (H, W) that is too large or too unlike a crack map.
+
+    A crack map is a few thin curves: a small share of the pixels in few
+    connected components.  Noise images, photographs and speckle have a
+    large share or thousands of components, and tracing them would take
+    minutes and gigabytes.  Takes a second or two on the largest accepted
+    image.  :func:`raster_to_network` calls it before thinning, and checks
+    the skeleton's length (:data:`~doublecover.scenario.MAX_SKELETON_SIDES`)
+    before tracing.
+
+    Raises
+    ------
+    InvalidScenarioError
+        Naming the measured value and the limit
+        (:data:`~doublecover.scenario.MAX_IMAGE_PIXELS`,
+        :data:`~doublecover.scenario.MAX_CRACK_FRACTION`,
+        :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE`).
+    """
+    from scipy import ndimage
+
+    h_px, w_px = mask.shape
+    _check_pixels(h_px, w_px, name)
+    share = np.count_nonzero(mask) / mask.size
+    if share > MAX_CRACK_FRACTION:
+        raise InvalidScenarioError(
+            f"{name} does not look like a crack map: {100 * share:.0f} % of its pixels are "
+            f"crack, more than the limit of {100 * MAX_CRACK_FRACTION:.0f} % "
+            "(noise or a photograph?)")
+    # A central window first: labelling a large noise image takes seconds,
+    # its middle alone already has far too many components.
+    win = 2048
+    r0, c0 = max(0, (h_px - win) // 2), max(0, (w_px - win) // 2)
+    centre = mask[r0:r0 + win, c0:c0 + win]
+    for part in ((centre, mask) if centre.size < mask.size else (mask,)):
+        limit = max(MIN_COMPONENT_LIMIT, int(MAX_COMPONENTS_PER_SIDE * math.sqrt(part.size)))
+        _, n = ndimage.label(part, structure=np.ones((3, 3), dtype=bool))
+        if n > limit:
+            where = (f"{part.shape[1]} x {part.shape[0]} px image" if part is mask
+                     else f"central {part.shape[1]} x {part.shape[0]} px")
+            raise InvalidScenarioError(
+                f"{name} does not look like a crack map: {n:,} separate crack-pixel blobs "
+                f"in its {where}, more than the limit of {limit:,} (noise or a photograph?)")
+
+
+def _check_skeleton(skel: np.ndarray, name: str) -> None:
+    """Refuse a skeleton longer than ``MAX_SKELETON_SIDES`` image sides ``sqrt(H W)``."""
+    sides = float(np.count_nonzero(skel)) / math.sqrt(skel.size)
+    if sides > MAX_SKELETON_SIDES:
+        raise InvalidScenarioError(
+            f"{name} does not look like a crack map: its thinned cracks are {sides:.0f} image "
+            f"sides long, more than the limit of {MAX_SKELETON_SIDES:.0f} "
+            "(noise, a photograph or texture?)")
+
+
+def _image_mask(grey: np.ndarray, name: str) -> np.ndarray:
+    lo, hi = int(grey.min()), int(grey.max())
+    if hi - lo < 16:
+        raise InvalidScenarioError(f"empty map: {name} has no crack pixels (uniform image)")
+    dark = grey < (lo + hi) / 2.0
+    n_dark = int(dark.sum())
+    # Cracks are the minority class: dark-on-light or light-on-dark.
+    return dark if n_dark <= dark.size - n_dark else ~dark
+
+
+def _read_mat(path: Path) -> np.ndarray:
+    import scipy.io
+
+    try:
+        for var, shape, _ in scipy.io.whosmat(path):
+            if len(shape) == 2:
+                _check_pixels(int(shape[0]), int(shape[1]), f"{path.name}:{var}")
+        data = scipy.io.loadmat(path)
+    except InvalidScenarioError:
+        raise
+    except FileNotFoundError:
+        raise InvalidScenarioError(f"cannot read crack map {path}: no such file") from None
+    except Exception as exc:  # scipy raises ValueError, TypeError, MatReadError ...
+        raise InvalidScenarioError(f"cannot read crack map {path}: {exc}") from None
+    if "crackGen" in data:
+        arr = np.asarray(data["crackGen"])
+        if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.number):
+            raise InvalidScenarioError(f"{path.name}: 'crackGen' is not a 2-D numeric array")
+        return arr
+    arrays = [(k, v) for k, v in data.items() if not k.startswith("__")
+              and isinstance(v, np.ndarray) and v.ndim == 2 and min(v.shape) > 1
+              and (np.issubdtype(v.dtype, np.number) or v.dtype == bool)]
+    if len(arrays) != 1:
+        names = ", ".join(k for k, _ in arrays) or "none"
+        raise InvalidScenarioError(
+            f"{path.name}: no 'crackGen' array and not exactly one 2-D numeric array ({names})")
+    return np.asarray(arrays[0][1])
+
+
+def frame_for(shape: tuple[int, int], *, workspace: Polygon | None,
+              scale: float | None) -> RasterFrame:
+    """Apply the scale rules of :mod:`doublecover.cracks.io` to a ``shape = (H, W)`` px canvas."""
+    h_px, w_px = shape
+    if workspace is None and scale is not None:
+        ws = box(0.0, 0.0, w_px * scale, h_px * scale)
+        return RasterFrame(scale=float(scale), origin=np.zeros(2), workspace=ws)
+    if workspace is not None and scale is not None:
+        return RasterFrame(scale=float(scale), origin=np.zeros(2), workspace=workspace)
+    ws = workspace if workspace is not None else box(0.0, 0.0, *PAPER_WORKSPACE)
+    minx, miny, maxx, maxy = ws.bounds
+    length, width = maxx - minx, maxy - miny
+    s = min(length / w_px, width / h_px)
+    origin = np.array([minx + (length - w_px * s) / 2.0, miny + (width - h_px * s) / 2.0])
+    return RasterFrame(scale=float(s), origin=origin, workspace=ws)
+
+
+def raster_to_network(
+    mask: np.ndarray,
+    *,
+    workspace: Polygon | None = None,
+    scale: float | None = None,
+    min_spur: float = DEFAULT_MIN_SPUR,
+    skeletonized: bool = False,
+    name: str = "map",
+) -> tuple[CrackNetwork, Polygon]:
+    """Turn a boolean crack mask (H, W) into a crack network in metres.
+
+    Parameters are those of :func:`load_crack_map`; ``skeletonized=True``
+    skips the thinning step for masks that are already 1 px skeletons.
+    """
+    from skan.csr import skeleton_to_csgraph
+    from skimage.morphology import skeletonize
+
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise InvalidScenarioError(f"{name}: a crack raster must be 2-D, got shape {mask.shape}")
+    if not mask.any():
+        raise InvalidScenarioError(f"empty map: {name} has no crack pixels")
+    check_crack_mask(mask, name)
+    frame = frame_for(mask.shape, workspace=workspace, scale=scale)
+    skel = mask if skeletonized else skeletonize(mask)
+    _check_skeleton(skel, name)
+    if int(skel.sum()) < 2:
+        raise InvalidScenarioError(f"empty map: {name} has no crack longer than one pixel")
+    graph, coords = skeleton_to_csgraph(skel)
+    rows = np.asarray(coords[0])
+    cols = np.asarray(coords[1])
+    paths = _trace_paths(graph.indptr, graph.indices, len(rows))
+    pix = np.column_stack((rows, cols)).astype(float)
+    paths, pix = _contract_junction_clusters(paths, pix)
+    paths = _prune(paths, pix, min_spur / frame.scale)
+    if not paths:
+        raise InvalidScenarioError(
+            f"empty map: {name} has no crack longer than min_spur = {min_spur} m")
+    polylines = tuple(frame.to_world(pix[p, 0], pix[p, 1], mask.shape[0]) for p in paths)
+    return CrackNetwork(polylines), frame.workspace
+
