@@ -1,0 +1,190 @@
+"""The practitioner's lawnmower baseline (DESIGN stage 10), built to be beaten honestly.
+
+What a field team would do without HCMR: cut the site into N vertical
+strips, one robot a strip, mow each strip with boustrophedon lanes, service
+the strip's cracks on the way, and order the work to drive as little as
+possible in between.  Every step below is done as well as a careful
+practitioner would do it, so that beating it means something.
+
+Algorithm
+---------
+1. **Crack ownership.**  Every edge of the shared simplified crack graph G_c
+   (:attr:`PlanningProblem.crack_graph`) belongs to the strip that holds its
+   midpoint (``b_j <= x_mid < b_{j+1}``; the last strip also owns
+   ``x_mid = b_N``), so every crack edge is serviced exactly once, by one
+   robot, along the same service segment
+   ``Segment(SERVICE, nodes[[u, v]], crack=e.crack, edge=<G_sim id>)`` as in
+   every other planner.
+2. **Lanes** (:func:`strip_lanes`).  A strip S is what its robot must sense
+   itself: ``need = S \\ (own service segments dilated by r)``.  Its x-range
+   is cut into ``ceil(width / 2 h_max)`` bands of equal width, ``h_max = 0.95
+   r`` (:data:`~doublecover.decomposition.H_MAX_FRACTION`, as every planner);
+   each connected piece of ``need`` in a band gets one lane piece on the band's
+   centre line spanning the piece's y-extent shortened at both ends by
+   ``sqrt(r_eff^2 - h^2)`` (as :func:`doublecover.decomposition.cell_lanes`
+   does; ``r_eff = (1 - R_MARGIN) r``), which covers the piece's bounding box
+   inside the band.  So lanes are dropped where the robot's own service
+   already senses the band and shortened or split where it senses part of
+   it.  A lane piece that would leave W (non-convex sites) is clipped to W;
+   the band is then checked with exact shapely geometry and bisected, at most
+   :data:`~doublecover.decomposition.MAX_BISECT` times, while anything is left
+   uncovered.  Slivers of ``need`` that the polygonal buffers leave between
+   overlapping service footprints are ignored only when a slightly larger
+   footprint (still inside the metric's r-buffer) covers them.
+3. **Crack trails** (:func:`crack_trails`).  The odd-degree vertices of the
+   strip's crack subgraph are paired by a minimum-weight perfect matching
+   (``networkx.min_weight_matching`` on straight-line lengths, free-path
+   lengths in a non-convex W: the matching G_sim itself uses), the matched
+   pairs become transit edges, and each component's Euler circuit is cut at
+   those transits: the minimum number of crack trails, each serviced once.
+4. **Order** (:func:`order_pieces`).  Lane pieces and crack trails are work
+   pieces drivable in either direction (a closed crack circuit may also be
+   entered at any of its vertices).  Several starts, the boustrophedon order
+   of the lanes followed by the trails and nearest-neighbour chains, are
+   improved by 2-opt (reversing a run of pieces flips each one) and or-opt
+   (moving a run of up to three pieces, either way round) on the total
+   connection length until neither finds a gain (numba kernels); the
+   shorter is kept.
+   Moves between lane pieces at most one lane spacing apart in x are the
+   sweep's hops (explore mode); every other move is a transit connection,
+   straight or along a free path.
+5. **Time balance** (:func:`plan_lawnmower`).  Strip borders come from
+   bisection on nominal time, not area: first on the additive estimate
+   ``area(A_w left of x) / (2 h_max v_e) + (service left of x) / v_s``;
+   then on the planned times themselves (lanes and hops at v_e, service at
+   v_s, connections at v_e): the makespan ``tau`` is bisected, and for each
+   ``tau`` a greedy sweep puts every border, left to right, as far right as
+   the planned time of the strip it closes allows (regula falsi on planned
+   strip times; the exact feasibility test of a linear partition).  Last,
+   each border is tried at the nearest places where a strip's planned time
+   jumps (its band count changes, a crack edge changes owner) and moved
+   where ``sum L + alpha max t_f`` (the objective every planner's split
+   minimises) drops, provided the makespan grows by 3 % at most.
+6. **Starts.**  Without start poses each robot starts where its strip's
+   route starts; with them, robots are matched to strips by
+   :func:`~doublecover.routing.split.assign_starts` (as in every planner) and
+   drive there first.
+
+Choices
+-------
+- Strips rather than a clustering: strips are what a practitioner lays out,
+  their borders are lane-parallel, and one robot a strip cannot cross
+  another's lanes.  Each strip has its own band layout (``ceil(width / 2
+  h_max)`` equal bands), so a border needs no coordination between
+  neighbours; the last balancing step moves borders to where that rounding
+  wastes least.
+- Cracks interleave with lanes in the order (the local search decides),
+  rather than all lanes first and cracks after: a real operator would not
+  drive back across the strip to service a crack the mower passed, and the
+  lanes-then-cracks order is one of the starts the search improves on.
+- Coverage credit only for the robot's own service segments, not for its
+  connections (their order is not known when the lanes are laid out) nor
+  for the neighbours' footprints: each strip is covered by its own robot
+  alone.
+
+Layout
+------
+One module a step: :mod:`.pieces` (the work pieces), :mod:`.lanes` (step 2
+and the coverage check), :mod:`.trails` (step 3), :mod:`.route` (step 4, one
+strip's route) and :mod:`.strips` (step 5, the borders); this package runs
+them (:func:`plan_lawnmower`).
+
+Examples
+--------
+>>> import numpy as np
+>>> from doublecover.pipeline import plan
+>>> from doublecover.scenario import CrackNetwork, Scenario, TeamParams
+>>> sc = Scenario(workspace=Scenario.rectangle(3.0, 2.0),
+...               cracks=CrackNetwork.from_lists([[(0.5, 0.5), (2.5, 1.5)]]),
+...               team=TeamParams(n_robots=2))
+>>> p = plan(sc, planner="lawnmower")
+>>> p.metrics["sensor_coverage"] >= 0.999, p.metrics["filling_coverage"]
+(True, 1.0)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from doublecover.routing import PlanningProblem, RoutingResult
+from doublecover.routing.baselines import vertical_strip
+from doublecover.routing.lawnmower.lanes import COVER_RTOL as COVER_RTOL
+from doublecover.routing.lawnmower.lanes import NEED_FRACTION as NEED_FRACTION
+from doublecover.routing.lawnmower.lanes import SLIVER_AREA as SLIVER_AREA
+from doublecover.routing.lawnmower.lanes import SLIVER_FRACTION as SLIVER_FRACTION
+from doublecover.routing.lawnmower.lanes import _uncovered, service_footprints, strip_lanes
+from doublecover.routing.lawnmower.pieces import Piece
+from doublecover.routing.lawnmower.route import StripPlan, order_pieces
+from doublecover.routing.lawnmower.strips import BALANCE_RTOL as BALANCE_RTOL
+from doublecover.routing.lawnmower.strips import REFINE_MAKESPAN_SLACK as REFINE_MAKESPAN_SLACK
+from doublecover.routing.lawnmower.strips import REFINE_STEPS as REFINE_STEPS
+from doublecover.routing.lawnmower.strips import REFINE_SWEEPS as REFINE_SWEEPS
+from doublecover.routing.lawnmower.strips import SWEEP_PROBES as SWEEP_PROBES
+from doublecover.routing.lawnmower.strips import SWEEP_SLACK as SWEEP_SLACK
+from doublecover.routing.lawnmower.strips import SWEEP_STEPS as SWEEP_STEPS
+from doublecover.routing.lawnmower.strips import SWEEP_XTOL as SWEEP_XTOL
+from doublecover.routing.lawnmower.strips import _balanced_borders, _StripRoutes
+from doublecover.routing.lawnmower.trails import crack_trails
+from doublecover.routing.split import assign_starts
+from doublecover.trajectory import RobotPath
+
+__all__ = ["Piece", "StripPlan", "crack_trails", "order_pieces", "plan_lawnmower",
+           "service_footprints", "strip_lanes"]
+
+
+def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> RoutingResult:
+    """The lawnmower: N time-balanced strips, each mowed and its cracks serviced.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        Uses the workspace, the shared crack graph G_c, A_w (for the first
+        time estimate), the robot, the team and the start poses.
+    rng : numpy.random.Generator
+        Unused (the planner is deterministic); kept for the planner signature.
+
+    Returns
+    -------
+    RoutingResult
+        Robot i owns strip i, left to right (unless start poses reassign
+        them).  ``connection_length`` is the transit between work pieces
+        (lane hops and approaches from start poses excluded); ``info`` holds
+        the strip borders, their nominal times and ratio, and piece counts.
+    """
+    routes = _StripRoutes(problem)
+    borders, sweeps = _balanced_borders(problem, routes)
+    strips = routes.plan_strips(borders)
+    return _routing_result(problem, borders, strips, sweeps=sweeps, n_plans=len(routes.memo),
+                           objective=routes.objective(strips))
+
+
+def _routing_result(problem: PlanningProblem, borders: Sequence[float],
+                    strips: list[StripPlan], *, sweeps: int, n_plans: int,
+                    objective: float) -> RoutingResult:
+    """The robots' paths (approaches from start poses added) and the planner's ``info``."""
+    sc = problem.scenario
+    ws = sc.workspace
+    paths = [list(s.segments) for s in strips]
+    uncovered = [_uncovered(vertical_strip(ws, s.x0, s.x1), s.segments, sc.robot.r)
+                 for s in strips]
+    starts = problem.start_positions()
+    if starts is not None:
+        paths = assign_starts(paths, starts, ws)
+    times = [s.duration for s in strips]
+    busy = [t for t in times if t > 0]
+    return RoutingResult(
+        tuple(RobotPath(tuple(p)) for p in paths),
+        float(sum(s.connection_length for s in strips)),
+        info={"strips": "time-balanced vertical strips",
+              "strip_borders_m": [float(b) for b in borders],
+              "strip_times_s": [float(t) for t in times],
+              "strip_time_ratio": float(max(busy) / min(busy)) if busy else 1.0,
+              "strip_uncovered_m2": uncovered,
+              "balance_sweeps": sweeps,
+              "strip_plans": n_plans,
+              "objective_m": float(objective),
+              "n_lanes": int(sum(s.n_lanes for s in strips)),
+              "n_crack_trails": int(sum(s.n_trails for s in strips)),
+              "n_crack_edges": len(problem.crack_graph.edges)})
