@@ -48,7 +48,9 @@ for ``--timeout`` seconds and nothing else.  A worker prepares a map once
 planner (``plan(..., prepared=...)``, the benchmarks' documented way of
 comparing planners); ``--fresh`` plans every run from the scenario instead.
 Wall and CPU time are recorded per run (the first run of a map includes the
-preparation).  The exit code is 1 when any run failed, else 0.
+preparation).  The exit code is 1 when any run failed, 2 when the sweep was
+stopped (SIGTERM or Ctrl-C: the report then covers the runs finished so
+far), else 0.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ import math  # noqa: E402
 import multiprocessing as mp  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
+import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -548,6 +551,8 @@ def run_one(family: str, seed: int, planner: str, *, determinism: bool = False,
 
 
 def _worker(conn, mem_gb: float, determinism: bool, fresh: bool) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the sweep
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if mem_gb > 0:
         lim = int(mem_gb * 1024**3)
         resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
@@ -590,11 +595,12 @@ class _Worker:
             self.proc.join()
 
 
-def run_sweep(maps: list[tuple[str, int]], args, progress: Callable[[Run], None]) -> list[Run]:
+def run_sweep(maps: list[tuple[str, int]], args, progress: Callable[[Run], None],
+              results: list[Run]) -> bool:
+    """Run every map's planners into ``results``; False when interrupted (Ctrl-C, SIGTERM)."""
     ctx = mp.get_context("fork")
     # The large maps first: their runs are long and one after the other on one worker.
     todo = collections.deque(sorted(maps, key=lambda m: m[0] != "large"))
-    results: list[Run] = []
     workers = [_Worker(ctx, args) for _ in range(max(1, min(args.jobs, len(maps))))]
 
     def timeout_of(family: str) -> float:
@@ -652,10 +658,13 @@ def run_sweep(maps: list[tuple[str, int]], args, progress: Callable[[Run], None]
                 progress(run)
                 if not feed(w):
                     busy.remove(w)
+    except KeyboardInterrupt:
+        print("interrupted: reporting the runs done so far", flush=True)
+        return False
     finally:
         for w in workers:
             w.stop()
-    return results
+    return True
 
 
 # ---------------------------------------------------------------------------
@@ -700,7 +709,7 @@ def _md(text: str) -> str:
 
 
 def report(results: list[Run], maps: list[tuple[str, int]], args, wall: float,
-           load: tuple[float, float]) -> str:
+           load: tuple[float, float], complete: bool = True) -> str:
     from doublecover.routing import planner_names
 
     today = datetime.datetime.now(datetime.UTC)
@@ -726,6 +735,8 @@ def report(results: list[Run], maps: list[tuple[str, int]], args, wall: float,
                 "each map prepared once per worker (stages 2-6) and shared by its planners"),
         "",
         "## Totals", "",
+        ("" if complete else "**Interrupted**: the runs below are those finished before the "
+         f"sweep was stopped; maps not (fully) planned: {_unfinished(results, maps)}.  "),
         f"{len(maps)} maps, {len(results)} runs: {n_status['ok']} ok, "
         f"{n_status['rejected']} clean rejections, {len(failures)} failures "
         f"({', '.join(f'{n_status[s]} {s}' for s in FAILED)}).  "
@@ -806,6 +817,19 @@ def report(results: list[Run], maps: list[tuple[str, int]], args, wall: float,
     return "\n".join(lines) + "\n"
 
 
+def _unfinished(results: list[Run], maps: list[tuple[str, int]]) -> str:
+    done = collections.Counter((r.family, r.seed) for r in results)
+    left = []
+    for fam, seed in maps:
+        try:
+            want = len(planners_for(make_map(fam, seed).n_robots))
+        except Exception:  # noqa: BLE001 - counted as a make_map error already
+            want = 1
+        if done[(fam, seed)] < want:
+            left.append(f"{fam} {seed} ({done[(fam, seed)]} of {want} runs)")
+    return ", ".join(left) or "none"
+
+
 def _kind(message: str) -> str:
     """A message with its numbers elided, to group alike failures."""
     import re
@@ -874,12 +898,19 @@ def main(argv: list[str] | None = None) -> int:
         if n % 50 == 0:
             print(f"{n} runs, {time.perf_counter() - t0:.0f} s: {dict(count)}", flush=True)
 
-    results = run_sweep(maps, args, progress)
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    results: list[Run] = []
+    complete = run_sweep(maps, args, progress, results)
     wall = time.perf_counter() - t0
-    text = report(results, maps, args, wall, (load0, os.getloadavg()[0]))
+    text = report(results, maps, args, wall, (load0, os.getloadavg()[0]), complete)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     print(f"{len(maps)} maps, {len(results)} runs, {dict(count)}; {wall:.0f} s -> {out}")
+    if not complete:
+        return 2
     return 1 if any(r.status in FAILED for r in results) else 0
 
 
