@@ -595,6 +595,16 @@ class _Worker:
             self.proc.join()
 
 
+def _describe(run: Run) -> None:
+    """Fill in the map's size for a run whose worker gave no result."""
+    with contextlib.suppress(Exception):
+        m = make_map(run.family, run.seed)
+        minx, miny, maxx, maxy = m.workspace.bounds
+        shape = "L" if len(m.workspace.exterior.coords) > 5 else "rect"
+        run.n_cracks, run.n_robots = len(m.polylines), m.n_robots
+        run.site = f"{shape} {maxx - minx:.2f} x {maxy - miny:.2f}"
+
+
 def run_sweep(maps: list[tuple[str, int]], args, progress: Callable[[Run], None],
               results: list[Run]) -> bool:
     """Run every map's planners into ``results``; False when interrupted (Ctrl-C, SIGTERM)."""
@@ -647,6 +657,7 @@ def run_sweep(maps: list[tuple[str, int]], args, progress: Callable[[Run], None]
                         run = Run(family, seed, planner, "crash",
                                   f"worker died with exit code {w.proc.exitcode}", "")
                     run.wall_s = time.perf_counter() - w.started
+                    _describe(run)
                     queue = w.queue
                     workers[workers.index(w)] = fresh_w = _Worker(ctx, args)
                     fresh_w.queue = queue
@@ -721,7 +732,7 @@ def report(results: list[Run], maps: list[tuple[str, int]], args, wall: float,
     lines = [
         f"# Fuzz benchmark ({today:%Y-%m-%d})", "",
         f"`python benchmarks/bench_fuzz.py {' '.join(args.argv)}` at {today:%Y-%m-%d %H:%M} UTC, "
-        f"commit {_commit()}.", "",
+        f"commit {args.commit}.", "",
         f"- machine: {_machine()}",
         f"- load average {load[0]:.2f} at the start, {load[1]:.2f} at the end "
         f"(the cores are shared with other jobs: wall times are inflated)",
@@ -877,6 +888,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="run one case in process and print every failed check")
     args = ap.parse_args(argv)
     args.argv = argv
+    args.commit = _commit()  # of the code that runs, before anything is committed meanwhile
     if args.repro:
         fam, seed, planner = args.repro
         return repro(fam, int(seed), planner)
