@@ -231,3 +231,18 @@ def test_every_planner_on_every_real_map(path) -> None:
 
 def test_the_80_real_maps_are_found_or_skipped_clearly(crackmaps_dir) -> None:
     assert len(crackmap_paths()) == 80
+
+
+@pytest.mark.parametrize("planner", ["g-mscc", "hcmr", "scc"])
+def test_hops_stay_inside_an_l_shaped_site(planner) -> None:
+    """A hop between lanes of a cell that spans a reflex corner stays inside W.
+
+    Found by ``benchmarks/bench_fuzz.py``: the hop was clamped at the corner's
+    abscissa to the slice of the vertical edge there and cut the corner.
+    """
+    from shapely.geometry import Polygon
+
+    site = Polygon([(0, 0), (8, 0), (8, 1), (5, 1), (5, 2), (0, 2)])
+    sc = Scenario(workspace=site, cracks=CrackNetwork.from_lists([[(1, 0.5), (1.2, 0.5)]]),
+                  team=TeamParams(n_robots=1), name="l-site")
+    assert_plan_ok(plan(sc, planner=planner))

@@ -17,23 +17,27 @@ def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
     """Intermediate points of a hop from ``p`` to ``q`` that keep it inside the cell.
 
     Between consecutive vertex abscissae a monotone cell is a trapezoid
-    (convex), so clamping the straight hop to the cell's slice at every vertex
-    x in between yields a polyline inside the cell; it is the straight hop
-    whenever that already lies inside.
+    (convex).  The hop gets a point just before and just after every vertex
+    abscissa it passes, each on the straight hop clamped to the cell's slice
+    there: consecutive points then lie in one trapezoid, so every piece of the
+    polyline is inside the cell, also where a vertical edge changes the slice
+    at that abscissa.
     """
     lo_x, hi_x = sorted((float(p[0]), float(q[0])))
     xs = np.unique(np.asarray(cell.polygon.exterior.coords)[:, 0])
     xs = xs[(xs > lo_x) & (xs < hi_x)]
+    step = 1e-9 * max(1.0, abs(hi_x))
+    right = p[0] < q[0]
     out = []
-    for x in xs if p[0] < q[0] else xs[::-1]:
-        t = (x - p[0]) / (q[0] - p[0])
-        y = p[1] + t * (q[1] - p[1])
-        sl = slice_of(cell.polygon, float(x))
-        if sl is None:
-            continue
-        yc = min(max(y, sl[0]), sl[1])
-        if yc != y:
-            out.append(np.array([x, yc]))
+    for x in xs if right else xs[::-1]:
+        for xx in ((x - step, x + step) if right else (x + step, x - step)):
+            xx = min(max(xx, lo_x), hi_x)
+            t = (xx - p[0]) / (q[0] - p[0])
+            y = p[1] + t * (q[1] - p[1])
+            sl = slice_of(cell.polygon, float(xx))
+            if sl is None:
+                continue
+            out.append(np.array([xx, min(max(y, sl[0]), sl[1])]))
     return out
 
 
