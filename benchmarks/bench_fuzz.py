@@ -697,16 +697,11 @@ def _commit() -> str:
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{platform.node()}: {cpu}, {os.cpu_count()} logical CPUs, "
-            f"{platform.system()} {platform.release()}, Python {platform.python_version()}")
+    from doublecover.bench import machine_info
+
+    m = machine_info()
+    return (f"{m['host']}: {m['cpu']}, {m['cores']} logical CPUs, "
+            f"{platform.system()} {platform.release()}, Python {m['python']}")
 
 
 def _q(values: list[float], q: float) -> float:

@@ -229,14 +229,9 @@ def summarise_baselines(rows: list[dict]) -> dict:
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from doublecover.bench import machine_info
+
+    cpu = machine_info()["cpu"]
     try:
         mem_kb = int(next(line.split()[1] for line in Path("/proc/meminfo").read_text()
                           .splitlines() if line.startswith("MemTotal")))
