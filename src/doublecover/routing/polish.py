@@ -27,8 +27,6 @@ from doublecover.trajectory import Mode, Segment
 
 #: Most works (lanes and crack edges) the work-level polish takes on.
 MAX_WORKS = 1500
-#: Most improving 2-opt moves per pass.
-MAX_MOVES = 2000
 
 #: Passes of the or-opt polish over the items of a realised tour.
 OR_OPT_PASSES = 6
