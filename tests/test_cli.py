@@ -180,7 +180,7 @@ def test_plan_with_auto_sweep_angle(tmp_path) -> None:
     out = tmp_path / "auto"
     sc = demo_scenario(seed=1, n_robots=2)
     scen = tmp_path / "scen.json"
-    scen.write_text(sc.to_json() if hasattr(sc, "to_json") else json.dumps(sc.to_dict()))
+    scen.write_text(json.dumps(sc.to_dict()))
     assert main(["plan", str(scen), "--planner", "g-mscc", "--sweep-angle", "auto",
                  "--out", str(out)]) == 0
     plan = json.loads((out / "plan.json").read_text())

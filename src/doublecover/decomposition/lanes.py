@@ -388,23 +388,6 @@ def _layout_score(lane_sets: Sequence[Lanes]) -> float:
     return moves + sum(lane_length(ln) for ln in lanes)
 
 
-def _sweep_cost(lanes: Lanes) -> float:
-    """Length of the shortest boustrophedon through ``lanes`` in x order, straight hops [m]."""
-    if not lanes:
-        return 0.0
-    ends = [(ln[0], ln[1]) for ln in lanes]  # (bottom, top)
-    # cost[o]: best length so far with the current lane driven up (o = 0) or down (1).
-    cost = np.zeros(2)
-    for prev, cur in zip(ends[:-1], ends[1:], strict=True):
-        out_end = (prev[1], prev[0])  # where the previous lane ends when driven up / down
-        new = np.empty(2)
-        for o in (0, 1):
-            start = cur[0] if o == 0 else cur[1]
-            new[o] = min(cost[a] + float(np.hypot(*(start - out_end[a]))) for a in (0, 1))
-        cost = new
-    return float(min(cost)) + sum(lane_length(ln) for ln in lanes)
-
-
 def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: float,
                h_max: float | None = None, n_offsets: int = N_OFFSETS
                ) -> tuple[list[Lanes], float, float]:
@@ -423,8 +406,8 @@ def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: flo
     n_offsets : int
         Offsets of the widest family tried, evenly spaced over one spacing;
         the site's width split evenly is tried too, and each family pruned
-        longest first and shortest first.  The layout with the shortest
-        boustrophedon sweeps (lanes plus straight hops) is kept.
+        longest first and shortest first.  The layout with the least lane
+        length plus moves of the lanes' ordered open path is kept.
 
     Returns
     -------

@@ -71,7 +71,7 @@ class PlanningProblem:
     crack_graph: CrackGraph
     decomposition: Decomposition
     graphs: GlobalGraphs
-    conditions: Conditions = field(default_factory=lambda: Conditions())
+    conditions: Conditions = field(default_factory=Conditions)
     cache: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property

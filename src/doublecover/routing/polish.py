@@ -8,9 +8,11 @@ anything it covers:
   or-opt moves of one item and 2-opt reversals of stretches, the variants of
   the items chosen again exactly afterwards by the realiser's Viterbi;
 - :func:`polish_works`, on single works (one lane, one crack edge), each
-  drivable either way: 2-opt and or-opt on the straight joints, the
-  practitioner's tool (a lawnmower orders its pieces the same way), started
-  from the tour's order so that it can only shorten it.
+  drivable either way: the 2-opt / or-opt kernels of
+  :mod:`doublecover.routing.ordering` (the lawnmower orders its pieces with
+  them), started from the tour's order and from a left-to-right sweep, and
+  kept only when the chain gets shorter;
+- :func:`polish_open`, the same on one robot's open path after the split.
 
 Both are deterministic.  Beyond :data:`MAX_WORKS` pieces the work-level
 search is skipped (its moves are priced on n x n matrices).
@@ -18,9 +20,12 @@ search is skipped (its moves are priced on n x n matrices).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from shapely.geometry import Polygon
 
+from doublecover.graphs import free_path
 from doublecover.routing.chain import CONNECTION, HOP, Chain, Variant
 from doublecover.routing.ordering import improve_order, order_ends
 from doublecover.trajectory import Mode, Segment
@@ -154,6 +159,26 @@ def _sweep_start(chain: Chain, s: np.ndarray, e: np.ndarray) -> tuple[list[int],
     return order, flip
 
 
+def _end_distances(works: Sequence[Segment]) -> np.ndarray:
+    """(2n, 2n) straight distances between work ends: work i starts at 2 i, ends at 2 i + 1."""
+    ends = np.array([p for w in works for p in (w.xy[0], w.xy[-1])])
+    return np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
+
+
+def _joint(a: Segment, b: Segment, workspace: Polygon | None) -> tuple[Segment, str]:
+    """A new joint from ``a``'s end to ``b``'s start and its kind.
+
+    Straight in a convex workspace, a free path otherwise; a hop (explore
+    mode) when it joins two lanes of one cell, a connection otherwise.
+    """
+    convex = workspace is None or workspace.equals(workspace.convex_hull)
+    path = (np.vstack([a.xy[-1], b.xy[0]]) if convex
+            else free_path(a.xy[-1], b.xy[0], workspace))
+    same_cell = a.mode == b.mode == Mode.EXPLORE and a.edge is not None and a.edge == b.edge
+    return Segment(Mode.EXPLORE if same_cell else Mode.TRANSIT, path), (
+        HOP if same_cell else CONNECTION)
+
+
 def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
     """The chain with its works reordered (and reversed) where that shortens it.
 
@@ -171,14 +196,12 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
     >>> round(chain.length, 3), round(polish_works(chain).length, 3)
     (13.049, 10.0)
     """
-    from doublecover.graphs import free_path
     n = len(chain.works)
     if n < 4 or n > MAX_WORKS:
         return chain
     s = np.array([w.xy[0] for w in chain.works])
     e = np.array([w.xy[-1] for w in chain.works])
-    ends = np.column_stack([s, e]).reshape(-1, 2)
-    D = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
+    D = _end_distances(chain.works)
     best: tuple[float, list[int], np.ndarray] | None = None
     for order, flip in (_tour_start(n), _sweep_start(chain, s, e)):
         # The kernels improve an open path; the chain closes it again.
@@ -195,7 +218,6 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
     order = order[i0:] + order[:i0]
     if order == list(range(n)) and not flip.any():
         return chain
-    convex = workspace is None or workspace.equals(workspace.convex_hull)
     works = [chain.works[k].reversed() if flip[k] else chain.works[k] for k in order]
     joints: list[Segment] = []
     kinds: list[str] = []
@@ -204,14 +226,10 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
         if nk == (k + 1) % n and not flip[k] and not flip[nk]:
             joints.append(chain.joints[k])
             kinds.append(chain.joint_kinds[k])
-            continue
-        a, b = works[i], works[(i + 1) % n]
-        path = (np.vstack([a.xy[-1], b.xy[0]]) if convex
-                else free_path(a.xy[-1], b.xy[0], workspace))
-        same_cell = (a.mode == b.mode == Mode.EXPLORE and a.edge is not None
-                     and a.edge == b.edge)
-        joints.append(Segment(Mode.EXPLORE if same_cell else Mode.TRANSIT, path))
-        kinds.append(HOP if same_cell else CONNECTION)
+        else:
+            joint, kind = _joint(works[i], works[(i + 1) % n], workspace)
+            joints.append(joint)
+            kinds.append(kind)
     out = Chain(tuple(works), tuple(joints), tuple(kinds))
     return out if out.length < chain.length - 1e-9 else chain
 
@@ -228,19 +246,15 @@ def polish_open(works: list[Segment], joints: list[Segment], kinds: list[str],
     ``joints[i]`` joins ``works[i]`` to ``works[i + 1]``; either end of the path
     may move.  Same joint rules as :func:`polish_works`.
     """
-    from doublecover.graphs import free_path
     n = len(works)
     if n < 3 or n > MAX_WORKS:
         return works, joints, kinds
-    ends = np.array([p for w in works for p in (w.xy[0], w.xy[-1])])
-    D = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
-    idx, rev = order_ends(D)
+    idx, rev = order_ends(_end_distances(works))
     order = [int(k) for k in idx]
     flip = np.zeros(n, dtype=bool)
     flip[idx] = rev.astype(bool)
     if order == list(range(n)) and not flip.any():
         return works, joints, kinds
-    convex = workspace is None or workspace.equals(workspace.convex_hull)
     new = [works[k].reversed() if flip[k] else works[k] for k in order]
     out_j: list[Segment] = []
     out_k: list[str] = []
@@ -249,13 +263,10 @@ def polish_open(works: list[Segment], joints: list[Segment], kinds: list[str],
         if nk == k + 1 and not flip[k] and not flip[nk]:
             out_j.append(joints[k])
             out_k.append(kinds[k])
-            continue
-        a, b = new[i], new[i + 1]
-        path = (np.vstack([a.xy[-1], b.xy[0]]) if convex
-                else free_path(a.xy[-1], b.xy[0], workspace))
-        same_cell = a.mode == b.mode == Mode.EXPLORE and a.edge is not None and a.edge == b.edge
-        out_j.append(Segment(Mode.EXPLORE if same_cell else Mode.TRANSIT, path))
-        out_k.append(HOP if same_cell else CONNECTION)
+        else:
+            joint, kind = _joint(new[i], new[i + 1], workspace)
+            out_j.append(joint)
+            out_k.append(kind)
     before = sum(w.length for w in joints)
     if sum(j.length for j in out_j) < before - 1e-9:
         return new, out_j, out_k
