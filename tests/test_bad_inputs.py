@@ -315,3 +315,22 @@ def test_many_robots_plot_without_a_layout_warning(tmp_path: Path, capsys) -> No
                      "--out", str(tmp_path / "out")])
     assert code == 0, capsys.readouterr().err
     assert not [w for w in caught if "layout" in str(w.message).lower()]
+
+
+# ------------------------------------------------------------ plan files and bench options
+
+def test_show_refuses_a_plan_with_nan_coordinates(tmp_path: Path, capsys) -> None:
+    # `show` used to plot such a plan and exit 0.
+    assert main(["plan", str(write_json(tmp_path / "s.json", SCENARIO)), "--planner", "g-mscc",
+                 "--out", str(tmp_path / "p")]) == 0
+    capsys.readouterr()
+    data = json.loads((tmp_path / "p" / "plan.json").read_text())
+    data["robots"][0]["segments"][0]["xy"][0][1] = float("nan")
+    bad = write_json(tmp_path / "bad.json", data)
+    line = fails(["show", str(bad), "--out", str(tmp_path / "bad.png")], capsys, "not finite")
+    assert "robot 1 of" in line
+    assert not (tmp_path / "bad.png").exists()
+
+
+def test_bench_planning_needs_a_repeat(capsys) -> None:
+    fails(["bench", "planning", "--repeats", "0"], capsys, "--repeats", "at least 1")

@@ -21,7 +21,7 @@ from doublecover.control import (
     SimulationSettings,
     TrackerSettings,
 )
-from doublecover.control.simulate import simulate_plan
+from doublecover.control.simulate import SimulationWarning, simulate_plan
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import RobotParams
 
@@ -129,3 +129,14 @@ def test_settings_validate_their_fields(cls: Any, kwargs: dict[str, Any]) -> Non
 
 def test_model_defaults_are_the_scenario_robot() -> None:
     assert OmniRobotModel() == OmniRobotModel.from_params(RobotParams())
+
+
+def test_metrics_of_a_cut_short_run_are_strict_json() -> None:
+    # A run stopped by its time cap leaves crack points unfilled; their nozzle-error
+    # statistics used to be NaN, which strict JSON readers reject.
+    with pytest.warns(SimulationWarning, match="did not finish"):
+        result = simulate_plan(example_plan("straight"), dt=0.01, max_time=0.5)
+    metrics = result.metrics()
+    assert not result.completed
+    text = json.dumps(metrics, allow_nan=False)
+    assert json.loads(text)["filling_coverage"] < 1.0

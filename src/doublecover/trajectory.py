@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import enum
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -231,6 +231,7 @@ class Plan:
             if isinstance(exc, InvalidScenarioError):
                 raise
             raise InvalidScenarioError(f"malformed plan: {exc}") from None
+        check_finite(robots)
         return cls(planner=str(data.get("planner", "?")), scenario=scenario, robots=robots,
                    connection_length=float(data.get("connection_length_m", 0.0)),
                    info=dict(data.get("info", {})), seed=int(data.get("seed", 0)))
@@ -249,3 +250,22 @@ class Plan:
             raise InvalidScenarioError(f"{p} is not a doublecover plan")
         return cls.from_dict(data)
 
+
+def check_finite(robots: Sequence[RobotPath]) -> None:
+    """Raise :class:`InvalidScenarioError` at the first non-finite path or crack point.
+
+    A plan file with NaN coordinates would otherwise plot, simulate and report
+    as if nothing were wrong.
+    """
+    n = len(robots)
+    for i, path in enumerate(robots):
+        for k, seg in enumerate(path.segments):
+            for what, xy in (("path", seg.xy), ("crack interval", seg.crack)):
+                if xy is None:
+                    continue
+                bad = ~np.isfinite(np.asarray(xy, dtype=float))
+                if bad.any():
+                    row = int(np.flatnonzero(bad.any(axis=-1))[0])
+                    raise InvalidScenarioError(
+                        f"robot {i + 1} of {n}, segment {k + 1}: {what} point {row + 1} is not "
+                        f"finite ({', '.join(f'{v:g}' for v in np.ravel(xy[row]))})")

@@ -49,9 +49,12 @@ def bench_planning(map_path: str | Path, *, n_robots: int = 3, planner: str = "g
                    ) -> dict[str, Any]:
     """Median per-stage planning times on one crack map; image extraction included."""
     from doublecover.bench.runner import load_map_file
+    from doublecover.errors import InvalidScenarioError
     from doublecover.pipeline import plan
     from doublecover.scenario import TeamParams
 
+    if repeats < 1:
+        raise InvalidScenarioError(f"--repeats must be at least 1, got {repeats}")
     runs: list[dict[str, float]] = []
     metrics: dict[str, Any] = {}
     for _ in range(repeats):

@@ -240,7 +240,8 @@ class SimulationResult:
             "mpc_solve_time_p95_s": _stat(solve, lambda a: np.percentile(a, 95)),
             "mpc_solve_time_max_s": _stat(solve, np.max),
             "failed_solves": len(self.failures),
-            "max_wheel_speed_rad_s": max((_stat(r.wheel_speed, np.max) for r in self.robots),
+            "max_wheel_speed_rad_s": max((v for r in self.robots
+                                          if (v := _stat(r.wheel_speed, np.max)) is not None),
                                          default=0.0),
             "wheel_speed_limit_rad_s": self.plan.scenario.robot.max_wheel_speed,
             "band_residual_max_m": max(band, default=0.0),
@@ -257,6 +258,17 @@ class SimulationResult:
         }
 
 
-def _stat(a: np.ndarray, fn: Any) -> float:
-    """``fn(a)`` as a float; 0 for an empty array (JSON has no NaN)."""
-    return float(fn(a)) if len(a) else 0.0
+def _stat(a: np.ndarray, fn: Any) -> float | None:
+    """``fn(a)`` as a float; 0 for an empty array, None (JSON null) where it is undefined.
+
+    JSON has no NaN: a statistic over samples that were never reached (a nozzle
+    error of a crack point the run did not fill) is reported as null.
+
+    >>> _stat(np.array([1.0, np.nan]), np.max) is None
+    True
+    """
+    if not len(a):
+        return 0.0
+    with np.errstate(invalid="ignore"):
+        value = float(fn(a))
+    return value if math.isfinite(value) else None

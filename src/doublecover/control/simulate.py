@@ -48,7 +48,7 @@ from doublecover.control.result import (
     SolveFailure,
 )
 from doublecover.errors import InvalidScenarioError
-from doublecover.trajectory import Mode, Plan
+from doublecover.trajectory import Mode, Plan, check_finite
 
 __all__ = [
     "ALIGN", "DONE", "FILL_TOLERANCE", "FOLLOW", "MAX_DT", "PHASES", "TRACK", "AvoidanceSettings",
@@ -262,17 +262,7 @@ def check_plan(plan: Plan) -> None:
     if not any(path.segments for path in plan.robots):
         raise InvalidScenarioError(f"none of the plan's {n} robot(s) has a path: "
                                    "nothing to simulate")
-    for i, path in enumerate(plan.robots):
-        for k, seg in enumerate(path.segments):
-            for what, xy in (("path", seg.xy), ("crack interval", seg.crack)):
-                if xy is None:
-                    continue
-                bad = ~np.isfinite(np.asarray(xy, dtype=float))
-                if bad.any():
-                    row = int(np.flatnonzero(bad.any(axis=-1))[0])
-                    raise InvalidScenarioError(
-                        f"robot {i + 1} of {n}, segment {k + 1}: {what} point {row + 1} is not "
-                        f"finite ({', '.join(f'{v:g}' for v in np.ravel(xy[row]))})")
+    check_finite(plan.robots)
 
 
 # --------------------------------------------------------------------------

@@ -147,12 +147,6 @@ def _balanced_borders(problem: PlanningProblem, routes: _StripRoutes) -> tuple[l
     return borders, sweeps
 
 
-def _edge_owner(mid_x: np.ndarray, borders: Sequence[float]) -> np.ndarray:
-    """Strip index of every crack edge: the strip holding its midpoint."""
-    inner = np.asarray(borders[1:-1], dtype=float)
-    return np.searchsorted(inner, mid_x, side="right")
-
-
 def _least_makespan(borders: list[float], plan_one: Callable[[float, float], StripPlan],
                     plan_strips: Callable[[Sequence[float]], list[StripPlan]],
                     objective: Callable[[list[StripPlan]], float],
