@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +20,7 @@ from doublecover.control import (
     SimulationSettings,
     TrackerSettings,
 )
+from doublecover.control import agent as agent_module
 from doublecover.control.simulate import SimulationWarning, simulate_plan
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import RobotParams
@@ -39,19 +39,26 @@ def write_plan(tmp_path: Path, data: dict[str, Any]) -> Path:
 
 def simulate_cli(plan: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                  *extra: str) -> str:
-    """Run ``doublecover simulate``; assert exit 2 with one error line, fast; return it."""
-    t0 = time.perf_counter()
-    code = main(["simulate", str(plan), "--out", str(tmp_path / "sim"), "--no-animation",
-                 *extra])
-    elapsed = time.perf_counter() - t0
+    """Run ``doublecover simulate``; assert exit 2 with one error line, early; return it.
+
+    Early means before any MPC is built (building one is what takes seconds).
+    """
+    with pytest.MonkeyPatch.context() as mp:
+        for name in ("AlignMPC", "FollowMPC"):
+            mp.setattr(agent_module, name, _must_not_build)
+        code = main(["simulate", str(plan), "--out", str(tmp_path / "sim"), "--no-animation",
+                     *extra])
     out = capsys.readouterr()
     assert code == 2, out.err
     lines = out.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("doublecover: error: "), out.err
     assert "internal error" not in out.err and "Traceback" not in out.err
     assert not (tmp_path / "sim" / "sim_metrics.json").exists()
-    assert elapsed < 5.0  # rejected before the MPCs are built or a step is run
     return lines[0]
+
+
+def _must_not_build(*args: object, **kwargs: object) -> None:
+    raise AssertionError("an MPC was built for input that should have been rejected first")
 
 
 @pytest.mark.parametrize(("args", "match"), [

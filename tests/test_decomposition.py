@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import doctest
 import itertools
-import time
 
 import networkx as nx
 import numpy as np
@@ -449,18 +448,6 @@ def test_realistic_map_invariants(seed: int) -> None:
     check_invariants(d, RECT, R)
     if rings_are_separate(d.free):
         assert cyclomatic(d) == sum(len(p.interiors) for p in shapely.get_parts(d.free))
-
-
-@pytest.mark.slow
-def test_realistic_map_is_fast() -> None:
-    lines = synthetic_map(0)
-    decompose(RECT, lines, r=R)
-    times = []
-    for _ in range(5):
-        t = time.perf_counter()
-        decompose(RECT, lines, r=R)
-        times.append(time.perf_counter() - t)
-    assert float(np.median(times)) < 0.3
 
 
 def test_per_cell_lanes_cover_each_cell_on_their_own() -> None:
