@@ -52,6 +52,7 @@ from shapely.geometry import LineString, Polygon
 
 from doublecover.cracks.graph import CrackGraph
 from doublecover.decomposition import Decomposition
+from doublecover.decomposition.regions import GRID
 from doublecover.errors import InfeasiblePlanError
 
 CELL, CRACK, LINK, TRANSIT = "cell", "crack", "link", "transit"
@@ -87,7 +88,9 @@ def free_path(p: np.ndarray, q: np.ndarray, workspace: Polygon) -> np.ndarray:
 
     A straight line when it stays in the workspace (always, for a convex
     one); otherwise the shortest path in the visibility graph of the
-    workspace's vertices.
+    workspace's vertices.  Points of the decomposition are snapped to a
+    :data:`~doublecover.decomposition.regions.GRID` grid, so an end may lie up
+    to one grid step outside an oblique wall: the workspace is grown by that.
 
     >>> from shapely.geometry import box
     >>> free_path(np.array([0.0, 0.0]), np.array([1.0, 1.0]), box(0, 0, 2, 2)).tolist()
@@ -95,7 +98,7 @@ def free_path(p: np.ndarray, q: np.ndarray, workspace: Polygon) -> np.ndarray:
     """
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
-    grown = workspace.buffer(1e-9)
+    grown = workspace.buffer(GRID)
     if np.allclose(p, q) or grown.covers(LineString([p, q])):
         return np.vstack([p, q])
     rings = [np.asarray(workspace.exterior.coords)[:-1]] + [
