@@ -26,7 +26,8 @@ Reasons, by number:
 5. continuity: consecutive segments of a robot join end to start;
 6. every path point inside W (1e-6 m tolerance);
 7. lower bounds: path length and task time at least the metrics' bounds,
-   which are the bounds of DESIGN stage 12 for the plan's inputs;
+   which are the bounds of DESIGN stage 12 for the plan's inputs (with the
+   depot reach of :func:`doublecover.metrics.depot_reach`);
 8. the metrics' totals are those of the trajectories;
 9. determinism: the same seed gives the same plan JSON.
 """
@@ -46,7 +47,7 @@ from shapely.geometry import LineString, Polygon
 
 from doublecover.cracks.graph import CrackGraph, build_crack_graph
 from doublecover.graphs import CRACK
-from doublecover.metrics import lower_bounds
+from doublecover.metrics import depot_reach, lower_bounds
 from doublecover.pipeline import prepare
 from doublecover.scenario import Scenario
 from doublecover.trajectory import Mode, Plan, Segment
@@ -293,9 +294,12 @@ def _check_bounds(plan: Plan) -> list[str]:
     if lacking:
         return [f"metrics lack {', '.join(lacking)}"]
     out = []
+    reach = depot_reach(sc.depot_poses(), returns=sc.returns, workspace=sc.workspace,
+                        cracks=sc.cracks.geometry(), r=sc.robot.r, a=sc.robot.a)
     lb_path, lb_time = lower_bounds(service_length=m["service_length_m"],
                                     free_area=m["free_area_m2"], n_robots=sc.team.n_robots,
-                                    r=sc.robot.r, v_e=sc.robot.v_e, v_s=sc.robot.v_s)
+                                    r=sc.robot.r, v_e=sc.robot.v_e, v_s=sc.robot.v_s,
+                                    reach=reach)
     if not (_close(lb_path, m["lower_bound_path_m"]) and _close(lb_time, m["lower_bound_time_s"])):
         out.append(f"metrics' lower bounds ({m['lower_bound_path_m']}, {m['lower_bound_time_s']}) "
                    f"are not DESIGN's ({lb_path}, {lb_time})")

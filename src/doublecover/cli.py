@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -157,7 +158,7 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     Returns the scenario and the time spent extracting cracks [s].
     """
     from doublecover.cracks.io import load_crack_map
-    from doublecover.scenario import RobotParams
+    from doublecover.scenario import RobotParams, read_mapping_file
 
     p = Path(path)
     if not p.exists():
@@ -176,14 +177,17 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
         if ws_poly is not None:
             sc = sc.replace(workspace=ws_poly)
         if config is not None:
-            sc = sc.replace(robot=robot, team=team)
+            # The config's team keys override the scenario's; the others
+            # (its depots, say) are kept.
+            given = read_mapping_file(config).get("team") or {}
+            sc = sc.replace(robot=robot, team=TeamParams.from_dict({**sc.team.to_dict(), **given}))
     else:
         t0 = time.perf_counter()
         cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a)
         timings["extract"] = time.perf_counter() - t0
         sc = Scenario(workspace=ws, cracks=cracks, robot=robot, team=team, name=p.stem)
     if n_robots is not None:
-        sc = sc.replace(team=TeamParams(n_robots=n_robots, alpha=sc.team.alpha))
+        sc = sc.replace(team=dataclasses.replace(sc.team, n_robots=n_robots))
     if sweep_angle is not None:
         sc = sc.replace(sweep_angle=math.radians(sweep_angle))
     return sc, timings

@@ -20,17 +20,63 @@ CRACK_SAMPLE_STEP = 0.002
 
 
 def lower_bounds(*, service_length: float, free_area: float, n_robots: int, r: float,
-                 v_e: float, v_s: float) -> tuple[float, float]:
+                 v_e: float, v_s: float, reach: float = 0.0) -> tuple[float, float]:
     """(path [m], task time [s]) lower bounds of DESIGN stage 12.
 
     Path: every service edge must be driven, and a path of length L sweeps at
     most 2 r L + pi r^2 of A_w.  Time: the team's work divided evenly.
+    ``reach`` [m] (:func:`depot_reach`): the length that some single robot
+    must drive from its depot, and back with ``team.return``; the total path
+    is at least that long and the task time at least that length at the
+    faster speed.  Each bound is the larger of the two arguments (the depot
+    legs can sense A_w on the way, so they do not add to the sweep bound).
 
     >>> lower_bounds(service_length=1.0, free_area=0.0, n_robots=2, r=0.2, v_e=0.1, v_s=0.05)
     (1.0, 10.0)
+    >>> lower_bounds(service_length=1.0, free_area=0.0, n_robots=2, r=0.2, v_e=0.1, v_s=0.05,
+    ...              reach=3.0)
+    (3.0, 30.0)
     """
     explore = max(0.0, free_area - n_robots * math.pi * r * r) / (2.0 * r)
-    return service_length + explore, (service_length / v_s + explore / v_e) / n_robots
+    work_path = service_length + explore
+    work_time = (service_length / v_s + explore / v_e) / n_robots
+    return max(work_path, reach), max(work_time, reach / max(v_e, v_s))
+
+
+def depot_reach(depots: np.ndarray | None, *, returns: bool, workspace: shapely.Geometry,
+                cracks: MultiLineString, r: float, a: float) -> float:
+    """Length [m] some robot must drive because the robots leave from depots.
+
+    Every vertex of the site's boundary must come within r of some robot's
+    path (it is sensed) and every crack vertex within a (it is filled), and
+    every path starts at its robot's depot.  So for the point ``p`` of those
+    farthest from every depot, the robot that reaches it drives at least
+    ``min_i |p - d_i| - r`` (``- a`` for a crack point), twice with
+    ``returns``: the largest of these is a valid lower bound on the total
+    path and, at the faster speed, on the task time.  Straight-line
+    distances, so it stays a lower bound around obstacles too.  0 without
+    depots.
+
+    >>> from shapely.geometry import box
+    >>> cracks = MultiLineString([[(1.0, 1.0), (2.0, 1.0)]])
+    >>> round(depot_reach(np.array([[0.0, 0.0, 0.0]]), returns=True, workspace=box(0, 0, 2, 2),
+    ...                   cracks=cracks, r=0.25, a=0.05), 4)
+    5.1569
+    """
+    if depots is None:
+        return 0.0
+    d = np.asarray(depots, dtype=float).reshape(-1, 3)[:, :2]
+    site = shapely.get_coordinates(shapely.boundary(workspace))
+    crack = shapely.get_coordinates(cracks)
+
+    def farthest(pts: np.ndarray, radius: float) -> float:
+        if len(pts) == 0:
+            return 0.0
+        near = np.linalg.norm(pts[:, None, :] - d[None, :, :], axis=2).min(axis=1)
+        return float(max(0.0, near.max() - radius))
+
+    reach = max(farthest(site, r), farthest(crack, a))
+    return (2.0 if returns else 1.0) * reach
 
 
 def sensor_coverage(robots: tuple[RobotPath, ...], workspace, r: float) -> float:
@@ -121,8 +167,11 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
     n = sc.team.n_robots
     lengths = [p.length for p in plan.robots]
     times = [p.duration(robot) for p in plan.robots]
+    reach = depot_reach(sc.depot_poses(), returns=sc.returns, workspace=sc.workspace,
+                        cracks=sc.cracks.geometry(), r=robot.r, a=robot.a)
     lb_path, lb_time = lower_bounds(service_length=service_length, free_area=free_area,
-                                    n_robots=n, r=robot.r, v_e=robot.v_e, v_s=robot.v_s)
+                                    n_robots=n, r=robot.r, v_e=robot.v_e, v_s=robot.v_s,
+                                    reach=reach)
     total = float(sum(lengths))
     task = float(max(times)) if times else 0.0
     stage_times = {k: float(v) for k, v in (timings or {}).items()}
@@ -147,6 +196,7 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
         "exploration_to_ideal": explore / ideal if ideal > 0 else math.inf,
         "lower_bound_path_m": lb_path,
         "lower_bound_time_s": lb_time,
+        "lower_bound_depot_reach_m": reach,
         "path_to_lower_bound": total / lb_path if lb_path > 0 else math.inf,
         "time_to_lower_bound": task / lb_time if lb_time > 0 else math.inf,
         "service_length_m": service_length,

@@ -31,6 +31,14 @@ def _rotation(angle: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def _rotated_poses(poses: np.ndarray, angle: float) -> np.ndarray:
+    """(K, 3) poses turned by ``angle`` about the origin (positions and headings)."""
+    out = np.array(poses, dtype=float)
+    out[:, :2] = out[:, :2] @ _rotation(angle).T
+    out[:, 2] += angle
+    return out
+
+
 def to_planning_frame(scenario: Scenario) -> Scenario:
     """The scenario rotated by ``-sweep_angle`` about the origin (sweep along x)."""
     th = scenario.sweep_angle
@@ -39,13 +47,14 @@ def to_planning_frame(scenario: Scenario) -> Scenario:
     R = _rotation(-th)
     poses = None
     if scenario.start_poses is not None:
-        sp = scenario.start_poses.copy()
-        sp[:, :2] = sp[:, :2] @ R.T
-        sp[:, 2] -= th
-        poses = sp
+        poses = _rotated_poses(scenario.start_poses, -th)
+    team = scenario.team
+    if team.depots is not None:
+        depots = _rotated_poses(np.array(team.depots, dtype=float), -th)
+        team = dataclasses.replace(team, depots=tuple(map(tuple, depots.tolist())))
     return scenario.replace(
         workspace=affinity.rotate(scenario.workspace, -th, origin=(0, 0), use_radians=True),
-        cracks=scenario.cracks.transformed(R), start_poses=poses, sweep_angle=0.0)
+        cracks=scenario.cracks.transformed(R), start_poses=poses, team=team, sweep_angle=0.0)
 
 
 def _rotate_paths(robots: tuple[RobotPath, ...], angle: float) -> tuple[RobotPath, ...]:

@@ -23,6 +23,8 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString, Polygon, box
 
+from doublecover.depots import Pose, check_depots, depot_rows, parse_depots
+from doublecover.depots import fmt_xy as _fmt_xy
 from doublecover.errors import InvalidScenarioError
 
 #: The paper's workspace (indoor test site), metres.
@@ -136,10 +138,25 @@ class TeamParams:
         ``sum L + alpha * max t_f`` [m/s].  The paper leaves it open; the
         default 0.1 m/s (= v_e) prices a second of makespan like a
         decimetre of path.
+    depots : tuple of (x, y, heading) poses [m, m, rad], or None
+        Where the robots leave from: one pose per robot, or one pose shared
+        by the whole team.  Plans start there (a transit along a free path
+        to the first work).  None: each robot starts where its work starts.
+    return_to_depot : bool
+        Drive back to the depot after the last work (YAML/JSON key
+        ``return``); needs ``depots`` (or the scenario's ``start_poses``).
+
+    Examples
+    --------
+    >>> t = TeamParams.from_dict({"n_robots": 2, "depots": [0.5, 0.5, 0.0], "return": True})
+    >>> t.depot_poses().tolist(), t.to_dict()["return"]
+    ([[0.5, 0.5, 0.0], [0.5, 0.5, 0.0]], True)
     """
 
     n_robots: int = 3
     alpha: float = 0.1
+    depots: tuple[Pose, ...] | None = None
+    return_to_depot: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, (int, np.integer)):
@@ -154,11 +171,55 @@ class TeamParams:
                 or not math.isfinite(self.alpha) or self.alpha < 0):
             raise InvalidScenarioError(
                 f"team.alpha must be a finite number >= 0, got {self.alpha!r}")
+        if not isinstance(self.return_to_depot, (bool, np.bool_)):
+            raise InvalidScenarioError(
+                f"team.return must be true or false, got {self.return_to_depot!r}")
+        if self.depots is not None:
+            poses = depot_rows(self.depots)
+            if len(poses) not in (1, self.n_robots):
+                raise InvalidScenarioError(
+                    f"team.depots has {len(poses)} poses for a team of {self.n_robots} robots: "
+                    "give one [x, y, heading] per robot or one shared pose")
+            object.__setattr__(self, "depots", tuple(tuple(map(float, p)) for p in poses))
+        object.__setattr__(self, "return_to_depot", bool(self.return_to_depot))
+
+    def depot_poses(self) -> np.ndarray | None:
+        """The depots as an (N, 3) float array [m, m, rad] (a shared one repeated), or None."""
+        if self.depots is None:
+            return None
+        poses = np.array(self.depots, dtype=float).reshape(-1, 3)
+        return np.repeat(poses, self.n_robots, axis=0) if len(poses) == 1 else poses
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``team`` section; ``depots`` and ``return`` only when set."""
+        out: dict[str, Any] = {"n_robots": int(self.n_robots), "alpha": self.alpha}
+        if self.depots is not None:
+            out["depots"] = [list(p) for p in self.depots]
+        if self.return_to_depot:
+            out["return"] = True
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TeamParams:
-        """Build from a mapping; omitted keys keep the defaults, unknown keys are an error."""
-        return cls(**_checked_keys(data, cls, "team"))
+        """Build from a mapping; omitted keys keep the defaults, unknown keys are an error.
+
+        ``depots`` is one ``[x, y, heading]`` (shared) or a list of them (one
+        per robot); ``return`` is a boolean.
+        """
+        if not isinstance(data, Mapping):
+            raise InvalidScenarioError("config section 'team' must be a mapping")
+        names = {"n_robots", "alpha", "depots", "return"}
+        unknown = set(data) - names
+        if unknown:
+            raise InvalidScenarioError(
+                f"unknown key(s) in 'team': {', '.join(sorted(unknown))} "
+                f"(allowed: {', '.join(sorted(names))})")
+        kwargs = {k: data[k] for k in ("n_robots", "alpha") if k in data}
+        if data.get("depots") is not None:
+            kwargs["depots"] = parse_depots(data["depots"])
+        if "return" in data:
+            kwargs["return_to_depot"] = data["return"]
+        return cls(**kwargs)
 
 
 @dataclass(frozen=True)
@@ -237,7 +298,9 @@ class Scenario:
     team : TeamParams
         Team size and objective weight.
     start_poses : (N, 3) float array [m, m, rad] or None
-        Optional start poses; robots then approach their sub-paths.
+        Optional start poses; robots then approach their sub-paths.  The
+        older spelling of ``team.depots`` (one pose per robot, no return);
+        give one or the other.
     sweep_angle : float
         Direction of the boustrophedon slice lines [rad]; 0 sweeps along x
         with lanes parallel to y.
@@ -272,6 +335,15 @@ class Scenario:
                 raise InvalidScenarioError(
                     f"crack {i} leaves the workspace at {_fmt_xy(pl[~inside][0])}")
         check_crack_length(self.cracks, self.robot)
+        if self.team.depots is not None:
+            if self.start_poses is not None:
+                raise InvalidScenarioError(
+                    "give either start_poses or team.depots, not both (depots replace them)")
+            check_depots(np.array(self.team.depots, dtype=float), ws,
+                         shared=len(self.team.depots) == 1)
+        elif self.team.return_to_depot and self.start_poses is None:
+            raise InvalidScenarioError(
+                "team.return is true but the team has no depots: give team.depots")
         if self.start_poses is not None:
             sp = np.asarray(self.start_poses, dtype=float)
             if sp.shape != (self.team.n_robots, 3) or not np.all(np.isfinite(sp)):
@@ -286,6 +358,19 @@ class Scenario:
             object.__setattr__(self, "start_poses", sp)
         if not math.isfinite(self.sweep_angle):
             raise InvalidScenarioError("sweep_angle must be finite")
+
+    def depot_poses(self) -> np.ndarray | None:
+        """Where each robot leaves from, (N, 3) [m, m, rad]: ``team.depots`` (a
+        shared depot repeated) or the legacy ``start_poses``; None when neither is set."""
+        poses = self.team.depot_poses()
+        if poses is None and self.start_poses is not None:
+            poses = np.array(self.start_poses, dtype=float)
+        return poses
+
+    @property
+    def returns(self) -> bool:
+        """Whether the robots drive back to their depots at the end (``team.return``)."""
+        return self.team.return_to_depot
 
     @staticmethod
     def rectangle(length: float, width: float) -> Polygon:
@@ -305,7 +390,7 @@ class Scenario:
             "workspace": [list(map(float, c)) for c in self.workspace.exterior.coords],
             "cracks": [p.tolist() for p in self.cracks.polylines],
             "robot": dataclasses.asdict(self.robot),
-            "team": dataclasses.asdict(self.team),
+            "team": self.team.to_dict(),
             "start_poses": None if self.start_poses is None else self.start_poses.tolist(),
             "sweep_angle": self.sweep_angle,
         }
@@ -367,13 +452,6 @@ def check_crack_length(cracks: CrackNetwork, robot: RobotParams) -> None:
         raise InvalidScenarioError(
             f"the cracks are {cracks.length:.4g} m long, {radii:.3g} filling radii "
             f"(a = {robot.a} m), more than the limit of {MAX_CRACK_RADII:,}")
-
-
-def _fmt_xy(p: np.ndarray) -> str:
-    """``(4.900, 1.200)``; far-off points in short exponent form."""
-    if np.all(np.abs(p) < 1e6):
-        return f"({p[0]:.3f}, {p[1]:.3f})"
-    return f"({p[0]:.4g}, {p[1]:.4g})"
 
 
 def _number(value: Any, what: str) -> float:

@@ -151,7 +151,7 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
     t_max = (sim.max_time_factor * nominal + sim.max_time_margin if max_time is None
              else _checked_max_time(max_time))
     model = OmniRobotModel.from_params(robot)
-    starts = plan.scenario.start_poses
+    starts = plan.scenario.depot_poses()
     agents = [Agent(i, p.segments, robot, model, settings, sim.agent,
                     float(starts[i, 2]) if starts is not None and i < len(starts) else 0.0)
               for i, p in enumerate(plan.robots)]

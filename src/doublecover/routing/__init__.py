@@ -79,8 +79,14 @@ class PlanningProblem:
         return self.scenario.workspace
 
     def start_positions(self) -> np.ndarray | None:
-        sp = self.scenario.start_poses
+        """Each robot's depot position, (N, 2) [m], or None (start where the work starts)."""
+        sp = self.scenario.depot_poses()
         return None if sp is None else sp[:, :2]
+
+    @property
+    def returns(self) -> bool:
+        """Whether every robot's path ends back at its depot."""
+        return self.scenario.returns
 
 
 @dataclass(frozen=True)
@@ -131,7 +137,8 @@ def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
                          polish=problem.conditions.polish and not paper)
     split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
                         polish=problem.conditions.polish and not paper,
-                        start_positions=problem.start_positions(), workspace=sc.workspace)
+                        start_positions=problem.start_positions(), workspace=sc.workspace,
+                        returns=problem.returns)
     return Allocation(tuple(tour), chain, split)
 
 

@@ -39,7 +39,8 @@ is left, the robot whose clock is lowest (ties: lowest index) takes the
 remaining unit with the nearest end (Euclidean distance from its position;
 exact ties broken by the seeded ``rng``), drives there in transit mode along
 a free path, performs the unit (lane at v_e, crack edge at v_s) and ends at
-the unit's other end.  There is no look-ahead and no return to a depot.
+the unit's other end.  There is no look-ahead; with depots and
+``team.return`` each robot drives back to its depot after its last unit.
 """
 
 from __future__ import annotations
@@ -289,7 +290,8 @@ def plan_smscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingRes
         paths.append(segs)
     starts = problem.start_positions()
     if starts is not None:
-        paths = assign_starts(paths, starts, sc.workspace)
+        paths = assign_starts(paths, starts, sc.workspace, returns=problem.returns,
+                              robot=sc.robot, alpha=sc.team.alpha)
     return RoutingResult(
         tuple(RobotPath(tuple(p)) for p in paths), float(conn),
         info={"regions": "equal-area vertical strips",
@@ -403,8 +405,20 @@ def plan_mgreedy(problem: PlanningProblem, rng: np.random.Generator) -> RoutingR
         pos[i] = work.xy[-1]
         last[i] = j
         alive[j] = False
+    if given_starts and problem.returns:
+        _drive_back(paths, starts[:, :2], sc.workspace, convex=convex)
     return RoutingResult(tuple(RobotPath(tuple(p)) for p in paths), float(conn),
                          info={"n_units": u_count,
                                "n_lanes": int((units.cell >= 0).sum()),
                                "n_crack_edges": int((units.cell < 0).sum()),
                                "starts": np.round(np.asarray(starts)[:, :2], 9).tolist()})
+
+
+def _drive_back(paths: list[list[Segment]], depots: np.ndarray, workspace: Polygon, *,
+                convex: bool) -> None:
+    """Append to every busy robot's path the transit back to its depot (in place)."""
+    for path, depot in zip(paths, depots, strict=True):
+        if path and np.linalg.norm(path[-1].xy[-1] - depot) > 0:
+            end = path[-1].xy[-1]
+            xy = np.vstack([end, depot]) if convex else free_path(end, depot, workspace)
+            path.append(Segment(Mode.TRANSIT, xy))

@@ -10,6 +10,14 @@ The search is Frederickson-Hecht-Kim style: starting points put the cuts at
 equal fractions of the tour's time, for many offsets around the cycle, and
 then each cut is moved to its best position between its neighbours (an exact
 1-D minimisation, vectorised) until no move improves the objective.
+
+Depots (``start_positions``, optionally ``returns``): every robot drives from
+its depot to its first work and, with ``returns``, back from its last.  The
+search prices these legs at every cut position (straight lines, exact in a
+convex site; from the nearest depot when each robot has its own, exact for
+a shared one), and the best few cut sets are then evaluated exactly: robots
+matched to sub-paths (either way round) by :func:`depot_assignment`, which
+minimises ``sum L + alpha max t_f`` with the legs included.
 """
 
 from __future__ import annotations
@@ -51,7 +59,7 @@ class Split:
 def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float,
                 polish: bool = False,
                 start_positions: np.ndarray | None = None,
-                workspace: Polygon | None = None) -> Split:
+                workspace: Polygon | None = None, returns: bool = False) -> Split:
     """Cut ``chain`` into ``n_robots`` time-balanced paths.
 
     Parameters
@@ -68,10 +76,12 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
         Reorder each robot's open sub-path by 2-opt after the cut where that
         shortens it (not when start positions are given).
     start_positions : (N, 2) float array [m], optional
-        Where the robots start; sub-paths are then assigned by a minimum-cost
-        matching and each robot gets an approach segment.
+        The robots' depots; sub-paths are then assigned by
+        :func:`depot_assignment` and each robot gets an approach segment.
     workspace : shapely.Polygon, optional
-        For free approach paths.
+        For free approach (and return) paths.
+    returns : bool
+        With ``start_positions``: every robot ends back at its depot.
 
     Returns
     -------
@@ -104,21 +114,74 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
     jl = np.array([j.length for j in chain.joints])
     wl = np.array([w.length for w in chain.works])
     k = min(n_robots, n)
-    cuts = _best_cuts(wt, jt, wl, jl, k=k, alpha=alpha)
-    # A robot placed at a start pose keeps its path's order (the approach is priced on it).
+    depots = None if start_positions is None else np.asarray(start_positions, float)[:, :2]
+    legs = None if depots is None else _cut_legs(chain, depots, returns=returns)
+    found = _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha, legs=legs, v_e=robot.v_e)
+    cuts = found[0] if depots is None else _exact_best(chain, found, depots, k=k,
+                                                        n_robots=n_robots, robot=robot,
+                                                        alpha=alpha, returns=returns)
+    # A robot leaving a depot keeps its path's order (the legs are priced on it).
     reorder = polish and start_positions is None
     paths = [_path(chain, cuts[j], cuts[(j + 1) % k] if k > 1 else cuts[0] + n, n,
                    polish=reorder, workspace=workspace)
              for j in range(k)]
     paths += [[] for _ in range(n_robots - k)]
-    if start_positions is not None:
-        paths = assign_starts(paths, np.asarray(start_positions, float), workspace)
+    if depots is not None:
+        paths = assign_starts(paths, depots, workspace, returns=returns, robot=robot,
+                              alpha=alpha)
     robots = tuple(RobotPath(tuple(p)) for p in paths)
     total = sum(r.length for r in robots)
     makespan = max(r.duration(robot) for r in robots)
     conn = chain.connection_lengths()
     kept = float(conn.sum() - conn[list(cuts)].sum())
     return Split(tuple(int(c) for c in cuts), robots, float(total + alpha * makespan), kept)
+
+
+#: Cut sets of the search evaluated exactly with the depot assignment.
+EXACT_CANDIDATES = 8
+
+
+def _cut_legs(chain: Chain, depots: np.ndarray, *, returns: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(approach, back) [m] per cut position c: from the nearest depot to the start
+    of work c + 1, and (with ``returns``) from the end of work c to the nearest depot."""
+    n = len(chain)
+    firsts = np.array([w.xy[0] for w in chain.works])
+    lasts = np.array([w.xy[-1] for w in chain.works])
+    to_first = np.linalg.norm(firsts[None, :, :] - depots[:, None, :], axis=2).min(axis=0)
+    approach = to_first[(np.arange(n) + 1) % n]
+    back = (np.linalg.norm(lasts[None, :, :] - depots[:, None, :], axis=2).min(axis=0)
+            if returns else np.zeros(n))
+    return approach, back
+
+
+def _exact_best(chain: Chain, found: list[list[int]], depots: np.ndarray, *, k: int,
+                n_robots: int, robot: RobotParams, alpha: float, returns: bool) -> list[int]:
+    """The cut set of ``found`` (best first) whose exact objective with the depot
+    assignment (:func:`depot_assignment`) is least."""
+    n = len(chain)
+    wt, jt = chain.durations(robot)
+    jl = np.array([j.length for j in chain.joints])
+    wl = np.array([w.length for w in chain.works])
+    best_obj, best = np.inf, found[0]
+    for cuts in found[:EXACT_CANDIDATES]:
+        firsts, lasts, lengths, times = [], [], [], []
+        for j in range(k):
+            a = cuts[j]
+            b = cuts[(j + 1) % k] if k > 1 else cuts[0] + n
+            if b <= a:
+                b += n
+            idx = np.arange(a + 1, b + 1) % n
+            firsts.append(chain.works[idx[0]].xy[0])
+            lasts.append(chain.works[idx[-1]].xy[-1])
+            lengths.append(float(wl[idx].sum() + jl[idx[:-1]].sum()))
+            times.append(float(wt[idx].sum() + jt[idx[:-1]].sum()))
+        pad = n_robots - k
+        obj = depot_assignment(depots, firsts + [None] * pad, lasts + [None] * pad,
+                               np.array(lengths + [0.0] * pad), np.array(times + [0.0] * pad),
+                               returns=returns, v_e=robot.v_e, alpha=alpha).objective
+        if obj < best_obj - 1e-12:
+            best_obj, best = obj, cuts
+    return best
 
 
 def _path(chain: Chain, cut_a: int, cut_b: int, n: int, *, polish: bool = False,
@@ -147,39 +210,59 @@ def _path(chain: Chain, cut_a: int, cut_b: int, n: int, *, polish: bool = False,
 
 
 def _best_cuts(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *, k: int,
-               alpha: float) -> list[int]:
+               alpha: float, legs: tuple[np.ndarray, np.ndarray] | None = None,
+               v_e: float = 1.0) -> list[int]:
+    """The best cut set of :func:`_cut_candidates`."""
+    return _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha, legs=legs, v_e=v_e)[0]
+
+
+def _cut_candidates(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *, k: int,
+                    alpha: float, legs: tuple[np.ndarray, np.ndarray] | None = None,
+                    v_e: float = 1.0) -> list[list[int]]:
+    """Locally optimal cut sets, one per starting offset, best first.
+
+    ``legs``: (approach, back) lengths [m] added at every cut position
+    (:func:`_cut_legs`), driven at ``v_e``.
+    """
     n = len(wt)
     total_len = float(wl.sum() + jl.sum())
+    approach, back = (np.zeros(n), np.zeros(n)) if legs is None else legs
+    # Cutting at joint c saves its length and adds an approach to work c + 1
+    # and a way back from work c.
+    gain = jl - approach - back
     if k == 1:
         # One robot: drop the joint that saves the most.
-        j = int(np.argmax(jl + alpha * jt))
-        return [j]
+        score = gain + alpha * (jt - (approach + back) / v_e)
+        return [[int(c)] for c in np.argsort(-score, kind="stable")[:EXACT_CANDIDATES]]
     unit = wt + jt
     # The cycle unrolled four times so that cut positions in [-n, 3n) index
     # directly (offset n): S[i + n] = time of the units before unrolled unit i.
     unit3 = np.tile(unit, 4)
     S = np.concatenate([[0.0], np.cumsum(unit3)])
     jt3 = np.tile(jt, 4)
-    jl3 = np.tile(jl, 4)
+    app_t3 = np.tile(approach / v_e, 4)
+    back_t3 = np.tile(back / v_e, 4)
+    gain3 = np.tile(gain, 4)
     T = float(unit.sum())
 
     def seg_time(a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
-        # Robot from cut a to cut b (a < b <= a + n): works a+1..b, joints a+1..b-1.
+        # Robot from cut a to cut b (a < b <= a + n): works a+1..b, joints a+1..b-1,
+        # and its depot legs.
         a_, b_ = np.asarray(a) + n, np.asarray(b) + n
-        return S[b_ + 1] - S[a_ + 1] - jt3[b_]
+        return S[b_ + 1] - S[a_ + 1] - jt3[b_] + app_t3[a_] + back_t3[b_]
 
     def objective(cuts: np.ndarray) -> float:
         nxt = np.append(cuts[1:], cuts[0] + n)
         times = seg_time(cuts, nxt)
-        return total_len - float(jl[cuts % n].sum()) + alpha * float(times.max())
+        return total_len - float(gain[cuts % n].sum()) + alpha * float(times.max())
 
     n_starts = min(n, 48)
     offsets = np.unique(np.concatenate([
         np.searchsorted(S[n: 2 * n + 1] - S[n], np.linspace(0, T, n_starts, endpoint=False),
                         side="right") - 1,
-        np.argsort(-(jl + alpha * jt), kind="stable")[: min(n, 8)],
+        np.argsort(-(gain + alpha * jt), kind="stable")[: min(n, 8)],
     ]))
-    best_obj, best = np.inf, None
+    found: dict[tuple[int, ...], float] = {}
     for c0 in offsets:
         c0 = int(c0) % n
         targets = S[c0 + n + 1] + T * np.arange(1, k) / k
@@ -187,13 +270,19 @@ def _best_cuts(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *
         start = _make_increasing(cuts, n)
         if start is None:
             continue
-        found = _descend(start, seg_time, jl3, alpha, n)
-        obj = objective(found)
-        if obj < best_obj - 1e-12:
-            best_obj, best = obj, found
-    if best is None:  # pragma: no cover - k <= n always admits one start
-        return list(range(k))
-    return sorted(int(c) % n for c in best)
+        done = _descend(start, seg_time, gain3, alpha, n)
+        key = tuple(sorted(int(c) % n for c in done))
+        found.setdefault(key, objective(done))
+    if not found:  # pragma: no cover - k <= n always admits one start
+        return [list(range(k))]
+    # Best first (the first found among near-equals, in the order of the offsets).
+    best = None
+    for c, obj in found.items():
+        if best is None or obj < found[best] - 1e-12:
+            best = c
+    assert best is not None
+    rest = sorted((c for c in found if c != best), key=lambda c: found[c])
+    return [list(best)] + [list(c) for c in rest]
 
 
 def _make_increasing(cuts: np.ndarray, n: int) -> np.ndarray | None:
@@ -206,7 +295,7 @@ def _make_increasing(cuts: np.ndarray, n: int) -> np.ndarray | None:
     return out
 
 
-def _descend(cuts: np.ndarray, seg_time, jl3: np.ndarray, alpha: float, n: int) -> np.ndarray:
+def _descend(cuts: np.ndarray, seg_time, gain3: np.ndarray, alpha: float, n: int) -> np.ndarray:
     """Move each cut to its best place between its neighbours until nothing improves."""
     k = len(cuts)
     cuts = cuts.copy()
@@ -225,7 +314,7 @@ def _descend(cuts: np.ndarray, seg_time, jl3: np.ndarray, alpha: float, n: int) 
                 fixed = float(seg_time(cuts[others], nx_[others]).max())
             t_prev = seg_time(np.full(len(cand), prev), cand)
             t_next = seg_time(cand, np.full(len(cand), nxt))
-            gain = jl3[cand % n]
+            gain = gain3[cand % n]
             obj = -gain + alpha * np.maximum(np.maximum(t_prev, t_next), fixed)
             cur = int(np.flatnonzero(cand == cuts[j])[0])
             best = int(np.argmin(obj))
@@ -239,26 +328,147 @@ def _descend(cuts: np.ndarray, seg_time, jl3: np.ndarray, alpha: float, n: int) 
     return cuts
 
 
-def assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Polygon | None
-                   ) -> list[list[Segment]]:
-    """Give each robot (start pose) the sub-path cheapest to reach, plus the approach.
+@dataclass(frozen=True)
+class Assignment:
+    """Robots (depots) matched to paths.
 
-    A minimum-cost assignment of start positions to sub-path starts (Hungarian
-    method); the approach is a transit segment along a free path.
+    Attributes
+    ----------
+    cols : (N,) int array
+        ``cols[r]`` is the path robot ``r`` drives.
+    reverse : (N,) bool array
+        Whether robot ``r`` drives its path backwards (it starts at the path's end).
+    legs : (N,) float array [m]
+        Straight-line depot legs of each robot (approach, plus return).
+    objective : float
+        ``sum L + alpha max t_f`` with the legs [m].
     """
+
+    cols: np.ndarray
+    reverse: np.ndarray
+    legs: np.ndarray
+    objective: float
+
+
+#: Most re-solves of :func:`depot_assignment`'s makespan descent.
+MAX_ASSIGNMENT_ROUNDS = 64
+
+
+def depot_assignment(depots: np.ndarray, firsts: list[np.ndarray | None],
+                     lasts: list[np.ndarray | None], lengths: np.ndarray, times: np.ndarray, *,
+                     returns: bool, v_e: float, alpha: float) -> Assignment:
+    """Match N depots to N paths minimising ``sum L + alpha max t_f``, legs included.
+
+    A path may be driven either way round (the cheaper leg decides; with
+    ``returns`` both cost the same).  Legs are straight lines at ``v_e``.  The
+    minimum-sum assignment (Hungarian method) is solved again with every
+    pair at or above the last makespan forbidden, which walks the Pareto
+    front of (sum of legs, makespan) from its cheap end; the best point on
+    it is the optimum of the objective (all of it when there are at most
+    :data:`MAX_ASSIGNMENT_ROUNDS` makespan levels).
+
+    Parameters
+    ----------
+    depots : (N, 2) float array [m]
+    firsts, lasts : lists of N (2,) arrays or None
+        Start and end of each path; None for an empty path (an idle robot).
+    lengths, times : (N,) float arrays [m], [s]
+        Each path's own length and nominal duration.
+
+    Examples
+    --------
+    Two depots at the ends of a line, two paths: each robot takes the near one.
+
+    >>> a = depot_assignment(np.array([[0.0, 0.0], [10.0, 0.0]]),
+    ...                      [np.array([9.0, 0.0]), np.array([1.0, 0.0])],
+    ...                      [np.array([8.0, 0.0]), np.array([2.0, 0.0])],
+    ...                      np.array([1.0, 1.0]), np.array([10.0, 10.0]),
+    ...                      returns=False, v_e=0.1, alpha=0.1)
+    >>> a.cols.tolist(), a.reverse.tolist(), a.legs.tolist()
+    ([1, 0], [False, False], [1.0, 1.0])
+    """
+    depots = np.asarray(depots, float).reshape(-1, 2)
+    n = len(depots)
+    busy = np.array([f is not None for f in firsts])
+    F = np.array([f if f is not None else np.zeros(2) for f in firsts], float).reshape(-1, 2)
+    L = np.array([q if q is not None else np.zeros(2) for q in lasts], float).reshape(-1, 2)
+    d_first = np.linalg.norm(depots[:, None, :] - F[None, :, :], axis=2)
+    d_last = np.linalg.norm(depots[:, None, :] - L[None, :, :], axis=2)
+    forward = d_first + (d_last if returns else 0.0)
+    backward = d_last + (d_first if returns else 0.0)
+    reverse = backward < forward - 1e-12
+    cost = np.where(reverse, backward, forward) * busy[None, :]
+    finish = np.asarray(times, float)[None, :] + cost / v_e
+    base = float(np.sum(lengths))
+
+    def solve(allowed: np.ndarray) -> tuple[np.ndarray, float] | None:
+        try:
+            rows, cols = linear_sum_assignment(np.where(allowed, cost, np.inf))
+        except ValueError:  # no assignment within the allowed pairs
+            return None
+        order = cols[np.argsort(rows)]
+        return order, float(cost[np.arange(n), order].sum())
+
+    allowed = np.ones_like(cost, dtype=bool)
+    best: tuple[float, np.ndarray] | None = None
+    for _ in range(MAX_ASSIGNMENT_ROUNDS):
+        got = solve(allowed)
+        if got is None:
+            break
+        cols, legs = got
+        makespan = float(finish[np.arange(n), cols].max())
+        obj = base + legs + alpha * makespan
+        if best is None or obj < best[0] - 1e-12:
+            best = (obj, cols)
+        if alpha == 0.0:
+            break
+        allowed &= finish < makespan - 1e-12
+    assert best is not None
+    cols = best[1]
+    rows = np.arange(n)
+    return Assignment(cols, reverse[rows, cols] & busy[cols], cost[rows, cols], best[0])
+
+
+def assign_starts(paths: list[list[Segment]], starts: np.ndarray, workspace: Polygon | None, *,
+                  returns: bool = False, robot: RobotParams | None = None, alpha: float = 0.0
+                  ) -> list[list[Segment]]:
+    """Give each robot (depot) the path cheapest to drive from it, plus its depot legs.
+
+    The matching is :func:`depot_assignment` (``robot`` for the speeds; the
+    paper's robot when None); a robot may drive its path backwards.  The
+    approach, and with ``returns`` the way back, are transit segments along
+    free paths (:func:`doublecover.graphs.free_path`).  An idle robot (empty
+    path) stays at its depot.
+    """
+    robot = RobotParams() if robot is None else robot
+    starts = np.asarray(starts, float)
+    assert len(starts) == len(paths), "one depot per path"
     firsts = [p[0].xy[0] if p else None for p in paths]
-    cost = np.array([[0.0 if f is None else float(np.linalg.norm(s[:2] - f)) for f in firsts]
-                     for s in starts])
-    rows, cols = linear_sum_assignment(cost)
-    out: list[list[Segment]] = [[] for _ in range(len(starts))]
-    for r, c in zip(rows, cols, strict=True):
+    lasts = [p[-1].xy[-1] if p else None for p in paths]
+    lengths = np.array([sum(s.length for s in p) for p in paths])
+    times = np.array([sum(s.duration(robot) for s in p) for p in paths])
+    match = depot_assignment(starts[:, :2], firsts, lasts, lengths, times, returns=returns,
+                             v_e=robot.v_e, alpha=alpha)
+    out: list[list[Segment]] = []
+    for r, (c, back) in enumerate(zip(match.cols, match.reverse, strict=True)):
         path = list(paths[c])
-        if path and cost[r, c] > 0:
-            approach = (np.vstack([starts[r][:2], firsts[c]]) if workspace is None
-                        else free_path(starts[r][:2], firsts[c], workspace))
-            path.insert(0, Segment(Mode.TRANSIT, approach))
-        out[r] = path
+        if back:
+            path = [s.reversed() for s in reversed(path)]
+        if path:
+            depot = starts[r][:2]
+            approach = _leg(depot, path[0].xy[0], workspace)
+            ret = _leg(path[-1].xy[-1], depot, workspace) if returns else None
+            path = [*([approach] if approach else []), *path, *([ret] if ret else [])]
+        out.append(path)
     return out
 
 
-__all__ = ["CONNECTION", "Split", "assign_starts", "split_chain"]
+def _leg(p: np.ndarray, q: np.ndarray, workspace: Polygon | None) -> Segment | None:
+    """A transit from ``p`` to ``q`` along a free path; None when they coincide."""
+    if float(np.linalg.norm(np.asarray(p) - np.asarray(q))) == 0.0:
+        return None
+    xy = np.vstack([p, q]) if workspace is None else free_path(p, q, workspace)
+    return Segment(Mode.TRANSIT, xy)
+
+
+__all__ = ["CONNECTION", "Assignment", "Split", "assign_starts", "depot_assignment", "split_chain"]

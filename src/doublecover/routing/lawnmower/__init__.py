@@ -60,10 +60,11 @@ Algorithm
    jumps (its band count changes, a crack edge changes owner) and moved
    where ``sum L + alpha max t_f`` (the objective every planner's split
    minimises) drops, provided the makespan grows by 3 % at most.
-6. **Starts.**  Without start poses each robot starts where its strip's
+6. **Depots.**  Without depots each robot starts where its strip's
    route starts; with them, robots are matched to strips by
-   :func:`~doublecover.routing.split.assign_starts` (as in every planner) and
-   drive there first.
+   :func:`~doublecover.routing.split.assign_starts` (as in every planner;
+   a route may be driven backwards), drive there first and, with
+   ``team.return``, back at the end.
 
 Choices
 -------
@@ -171,7 +172,8 @@ def _routing_result(problem: PlanningProblem, borders: Sequence[float],
                  for s in strips]
     starts = problem.start_positions()
     if starts is not None:
-        paths = assign_starts(paths, starts, ws)
+        paths = assign_starts(paths, starts, ws, returns=problem.returns, robot=sc.robot,
+                              alpha=sc.team.alpha)
     times = [s.duration for s in strips]
     busy = [t for t in times if t > 0]
     return RoutingResult(
