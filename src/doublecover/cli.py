@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import json
 import math
 import os
@@ -22,7 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from doublecover.errors import DoubleCoverError, InvalidScenarioError
-from doublecover.scenario import PAPER_WORKSPACE, Scenario, TeamParams, load_config
+from doublecover.scenario import PAPER_WORKSPACE, Scenario, TeamParams
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 3
@@ -158,7 +157,7 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     Returns the scenario and the time spent extracting cracks [s].
     """
     from doublecover.cracks.io import load_crack_map
-    from doublecover.scenario import RobotParams, read_mapping_file
+    from doublecover.scenario import RobotParams, config_sections
 
     p = Path(path)
     if not p.exists():
@@ -168,26 +167,32 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     if scale is not None and scale <= 0:
         raise InvalidScenarioError(
             f"--scale must be a positive number of metres per pixel, got {scale}")
-    robot, team = (RobotParams(), TeamParams()) if config is None else load_config(config)
+    # The config's keys override the scenario's own and --robots overrides both;
+    # the team is validated once merged (its depots belong to the final size).
+    robot_cfg, team_cfg = ({}, {}) if config is None else config_sections(config)
+    if n_robots is not None:
+        team_cfg["n_robots"] = n_robots
     ws_poly = None if workspace is None else Scenario.rectangle(*workspace)
     timings: dict[str, float] = {}
     data = _scenario_data(p)
     if data is not None:
+        data = dict(data)
+        for key, given in (("robot", robot_cfg), ("team", team_cfg)):
+            own = data.get(key) or {}
+            if given:
+                if not isinstance(own, dict):
+                    raise InvalidScenarioError(f"the scenario's '{key}' section must be a mapping")
+                data[key] = {**own, **given}
         sc = Scenario.from_dict(data)
         if ws_poly is not None:
             sc = sc.replace(workspace=ws_poly)
-        if config is not None:
-            # The config's team keys override the scenario's; the others
-            # (its depots, say) are kept.
-            given = read_mapping_file(config).get("team") or {}
-            sc = sc.replace(robot=robot, team=TeamParams.from_dict({**sc.team.to_dict(), **given}))
     else:
+        robot = RobotParams.from_dict(robot_cfg)
+        team = TeamParams.from_dict(team_cfg)
         t0 = time.perf_counter()
         cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a)
         timings["extract"] = time.perf_counter() - t0
         sc = Scenario(workspace=ws, cracks=cracks, robot=robot, team=team, name=p.stem)
-    if n_robots is not None:
-        sc = sc.replace(team=dataclasses.replace(sc.team, n_robots=n_robots))
     if sweep_angle is not None:
         sc = sc.replace(sweep_angle=math.radians(sweep_angle))
     return sc, timings

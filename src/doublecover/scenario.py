@@ -562,15 +562,30 @@ def read_mapping_file(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def load_config(path: str | Path) -> tuple[RobotParams, TeamParams]:
-    """Read a ``--config`` file: optional sections ``robot`` and ``team``.
+def config_sections(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The raw ``robot`` and ``team`` sections of a ``--config`` file (empty when absent).
 
-    Omitted keys keep the paper's defaults; unknown keys are an error.
+    For callers that merge them into a scenario's own sections before
+    validating (a config's depots belong to the final team size).
     """
     data = read_mapping_file(path)
     unknown = set(data) - {"robot", "team"}
     if unknown:
         raise InvalidScenarioError(
             f"unknown section(s) in {path}: {', '.join(sorted(unknown))} (allowed: robot, team)")
-    return (RobotParams.from_dict(data.get("robot") or {}),
-            TeamParams.from_dict(data.get("team") or {}))
+    sections = []
+    for name in ("robot", "team"):
+        value = data.get(name) or {}
+        if not isinstance(value, Mapping):
+            raise InvalidScenarioError(f"config section '{name}' must be a mapping")
+        sections.append(dict(value))
+    return sections[0], sections[1]
+
+
+def load_config(path: str | Path) -> tuple[RobotParams, TeamParams]:
+    """Read a ``--config`` file: optional sections ``robot`` and ``team``.
+
+    Omitted keys keep the paper's defaults; unknown keys are an error.
+    """
+    robot, team = config_sections(path)
+    return RobotParams.from_dict(robot), TeamParams.from_dict(team)

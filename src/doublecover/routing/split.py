@@ -117,6 +117,12 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
     depots = None if start_positions is None else np.asarray(start_positions, float)[:, :2]
     legs = None if depots is None else _cut_legs(chain, depots, returns=returns)
     found = _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha, legs=legs, v_e=robot.v_e)
+    if depots is not None:
+        # The depot-blind optimum is among the candidates: never worse than ignoring the legs.
+        blind = _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha)[0]
+        found = found[:EXACT_CANDIDATES]
+        if blind not in found:
+            found.append(blind)
     cuts = found[0] if depots is None else _exact_best(chain, found, depots, k=k,
                                                         n_robots=n_robots, robot=robot,
                                                         alpha=alpha, returns=returns)
@@ -163,7 +169,7 @@ def _exact_best(chain: Chain, found: list[list[int]], depots: np.ndarray, *, k: 
     jl = np.array([j.length for j in chain.joints])
     wl = np.array([w.length for w in chain.works])
     best_obj, best = np.inf, found[0]
-    for cuts in found[:EXACT_CANDIDATES]:
+    for cuts in found:
         firsts, lasts, lengths, times = [], [], [], []
         for j in range(k):
             a = cuts[j]
