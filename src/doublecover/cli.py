@@ -1,4 +1,4 @@
-"""The ``doublecover`` command line: plan, simulate, bench, generate, demo, show.
+"""The ``doublecover`` command line: plan, simulate, bench, generate, demo, show, report.
 
 A thin layer over the library: ``main(argv)`` parses, calls, writes files
 and turns every :class:`~doublecover.errors.DoubleCoverError` into one line
@@ -310,6 +310,24 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from doublecover.report import load_report_inputs, render_report
+
+    plan_path = Path(args.plan)
+    load_report_inputs(plan_path)  # a missing or broken plan is named before any output
+    out = Path(args.out) if args.out else plan_path.with_name("report.html")
+    if out.is_dir():
+        raise UserError(f"--out {out} is a folder; give the report's file name")
+    if out.exists() and not args.force:
+        raise UserError(f"{out} already exists; pass --force to overwrite it or give "
+                        "another --out")
+    text = render_report(plan_path, out)
+    with _writing_into(out.parent):
+        _write_text(out, text)
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from doublecover.control.simulate import simulate_plan, write_simulation_outputs
     from doublecover.trajectory import Plan
@@ -394,6 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="PNG path (default: next to the plan)")
     sp.add_argument("--force", action="store_true")
     sp.set_defaults(func=cmd_show)
+
+    sp = sub.add_parser("report", help="write a self-contained HTML report of a plan.json")
+    sp.add_argument("plan", help="plan.json (metrics.json, schedule.csv and plan.geojson "
+                                 "beside it are used when present)")
+    sp.add_argument("--out", help="HTML file (default: report.html beside the plan)")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing report")
+    sp.set_defaults(func=cmd_report)
 
     sp = sub.add_parser("simulate", help="closed-loop MPC simulation of a plan")
     sp.add_argument("plan")

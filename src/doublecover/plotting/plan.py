@@ -2,7 +2,7 @@
 
 Workspace outline, cracks in thick black, each robot's trajectory in its own
 colour (exploration solid, transit dashed), service segments in red, start
-(star) and end (triangle) markers.
+(star) and end (triangle) markers, depots as open squares.
 """
 
 from __future__ import annotations
@@ -55,6 +55,10 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
             xy = path.xy()
             artists += ax.plot(*xy[0], marker="*", ms=15, color=colour, mec="black", zorder=6)
             artists += ax.plot(*xy[-1], marker="^", ms=10, color=colour, mec="black", zorder=6)
+    depots = plan.scenario.depot_poses()
+    if depots is not None:
+        artists += ax.plot(depots[:, 0], depots[:, 1], "s", ms=9, mfc="none", mec="black",
+                           mew=1.6, zorder=7, label="depot")
     artists += ax.plot([], [], color="red", lw=1.6, label="service path")
     artists += ax.plot([], [], "--", color="0.4", lw=0.9, label="transit")
     ax.set_aspect("equal")
