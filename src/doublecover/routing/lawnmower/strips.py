@@ -4,6 +4,8 @@
 :func:`_balanced_borders` bisects the borders on the additive time estimate
 (:func:`_time_estimate`), then on the planned times (:func:`_least_makespan`),
 and refines them where a strip's planned time jumps (:func:`_refined`).
+With depots the objective that picks among the borders tried includes the
+depot legs, with the robots matched to the strips as they will be.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from doublecover.routing.lawnmower.lanes import service_footprints
 from doublecover.routing.lawnmower.pieces import Piece
 from doublecover.routing.lawnmower.route import StripPlan, _Moves, _plan_strip
 from doublecover.routing.lawnmower.trails import crack_trails
+from doublecover.routing.split import depot_assignment
 
 __all__: list[str] = []
 
@@ -69,6 +72,7 @@ class _StripRoutes:
         self.moves = _Moves(sc.workspace)
         self.sensed, self.reach = service_footprints([cg.nodes[[e.u, e.v]] for e in cg.edges],
                                                      sc.robot.r)
+        self.depots = problem.start_positions()
         self.memo: dict[tuple[float, float, tuple[int, ...]], StripPlan] = {}
         # What depends only on the strip's crack edges: trails and service footprints.
         self.by_edges: dict[tuple[int, ...],
@@ -94,9 +98,18 @@ class _StripRoutes:
         return [self.plan_one(a, b) for a, b in zip(borders[:-1], borders[1:], strict=True)]
 
     def objective(self, strips: list[StripPlan]) -> float:
-        """``sum L + alpha max t_f`` of the strips' routes [m]."""
-        return (sum(s.length for s in strips)
-                + self.alpha * max(s.duration for s in strips))
+        """``sum L + alpha max t_f`` of the strips' routes [m]; with depots, the
+        legs included and the robots matched to the strips as they will be
+        (:func:`~doublecover.routing.split.depot_assignment`)."""
+        if self.depots is None:
+            return (sum(s.length for s in strips)
+                    + self.alpha * max(s.duration for s in strips))
+        return depot_assignment(
+            self.depots, [s.segments[0].xy[0] if s.segments else None for s in strips],
+            [s.segments[-1].xy[-1] if s.segments else None for s in strips],
+            np.array([s.length for s in strips]), np.array([s.duration for s in strips]),
+            returns=self.problem.returns, v_e=self.problem.scenario.robot.v_e,
+            alpha=self.alpha).objective
 
 
 def _time_estimate(problem: PlanningProblem, mids: np.ndarray) -> Callable[[float], float]:
