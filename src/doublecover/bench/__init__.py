@@ -17,6 +17,7 @@ and a one-line summary on stderr.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import statistics
 import sys
@@ -50,13 +51,12 @@ def bench_planning(map_path: str | Path, *, n_robots: int = 3, planner: str = "g
     """Median per-stage planning times on one crack map; image extraction included."""
     from doublecover.bench.runner import load_map_file
     from doublecover.pipeline import plan
-    from doublecover.scenario import TeamParams
 
     runs: list[dict[str, float]] = []
     metrics: dict[str, Any] = {}
     for _ in range(repeats):
         sc, extra = load_map_file(map_path, workspace=workspace)
-        sc = sc.replace(team=TeamParams(n_robots=n_robots, alpha=sc.team.alpha))
+        sc = sc.replace(team=dataclasses.replace(sc.team, n_robots=n_robots))
         t0 = time.perf_counter()
         result = plan(sc, planner=planner, seed=0, extra_timings=extra)
         wall = time.perf_counter() - t0

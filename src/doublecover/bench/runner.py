@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from doublecover.scenario import PAPER_WORKSPACE, Scenario, TeamParams
+from doublecover.scenario import PAPER_WORKSPACE, Scenario
 
 #: Stages whose times get their own column; anything else goes to ``time_other_s``.
 STAGES = ("extract", "crack_graph", "decomposition", "graphs", "routing")
@@ -279,7 +279,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         if spec.measure_memory:
             # Scaling runs time the whole pipeline from the polylines, uncached.
             sc, extra = load_map(spec.map_ref)
-            sc = sc.replace(team=TeamParams(n_robots=spec.n_robots, alpha=sc.team.alpha))
+            sc = sc.replace(team=dataclasses.replace(sc.team, n_robots=spec.n_robots))
             paper = spec.paper_conditions
             prep = prepare(sc, paper_conditions=paper)
             result = _plan(sc, prep, spec.planner, spec.seed, extra)
@@ -291,7 +291,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
                 tracemalloc.stop()
         else:
             sc, prep, extra = _prepared(spec.map_ref, spec.paper_conditions)
-            team = TeamParams(n_robots=spec.n_robots, alpha=sc.team.alpha)
+            team = dataclasses.replace(sc.team, n_robots=spec.n_robots)
             sc = sc.replace(team=team)
             prep = Prepared(dataclasses.replace(
                 prep.problem, scenario=prep.problem.scenario.replace(team=team)), prep.timings)
