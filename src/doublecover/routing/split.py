@@ -417,6 +417,8 @@ def depot_assignment(depots: np.ndarray, firsts: list[np.ndarray | None],
 
     allowed = np.ones_like(cost, dtype=bool)
     best: tuple[float, np.ndarray] | None = None
+    # No assignment finishes before every path is done by its quickest robot.
+    floor = float(finish.min(axis=0).max()) if n else 0.0
     for _ in range(MAX_ASSIGNMENT_ROUNDS):
         got = solve(allowed)
         if got is None:
@@ -426,7 +428,8 @@ def depot_assignment(depots: np.ndarray, firsts: list[np.ndarray | None],
         obj = base + legs + alpha * makespan
         if best is None or obj < best[0] - 1e-12:
             best = (obj, cols)
-        if alpha == 0.0:
+        # Later rounds cost at least these legs and finish no earlier than the floor.
+        if alpha == 0.0 or base + legs + alpha * floor >= best[0] - 1e-12:
             break
         allowed &= finish < makespan - 1e-12
     assert best is not None
