@@ -115,17 +115,11 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
     wl = np.array([w.length for w in chain.works])
     k = min(n_robots, n)
     depots = None if start_positions is None else np.asarray(start_positions, float)[:, :2]
-    legs = None if depots is None else _cut_legs(chain, depots, returns=returns)
-    found = _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha, legs=legs, v_e=robot.v_e)
-    if depots is not None:
-        # The depot-blind optimum is among the candidates: never worse than ignoring the legs.
-        blind = _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha)[0]
-        found = found[:EXACT_CANDIDATES]
-        if blind not in found:
-            found.append(blind)
-    cuts = found[0] if depots is None else _exact_best(chain, found, depots, k=k,
-                                                        n_robots=n_robots, robot=robot,
-                                                        alpha=alpha, returns=returns)
+    if depots is None:
+        cuts = _best_cuts(wt, jt, wl, jl, k=k, alpha=alpha)
+    else:
+        cuts = _depot_cuts(chain, depots, k=k, n_robots=n_robots, robot=robot, alpha=alpha,
+                           returns=returns)
     # A robot leaving a depot keeps its path's order (the legs are priced on it).
     reorder = polish and start_positions is None
     paths = [_path(chain, cuts[j], cuts[(j + 1) % k] if k > 1 else cuts[0] + n, n,
@@ -145,6 +139,24 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
 
 #: Cut sets of the search evaluated exactly with the depot assignment.
 EXACT_CANDIDATES = 8
+
+
+def _depot_cuts(chain: Chain, depots: np.ndarray, *, k: int, n_robots: int,
+                robot: RobotParams, alpha: float, returns: bool) -> list[int]:
+    """The cuts with the depot legs priced in the search, chosen by the exact
+    assignment among the best few and the depot-blind optimum (so never worse
+    than ignoring the legs)."""
+    wt, jt = chain.durations(robot)
+    jl = np.array([j.length for j in chain.joints])
+    wl = np.array([w.length for w in chain.works])
+    legs = _cut_legs(chain, depots, returns=returns)
+    found = _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha, legs=legs,
+                            v_e=robot.v_e)[:EXACT_CANDIDATES]
+    blind = _best_cuts(wt, jt, wl, jl, k=k, alpha=alpha)
+    if blind not in found:
+        found.append(blind)
+    return _exact_best(chain, found, depots, k=k, n_robots=n_robots, robot=robot, alpha=alpha,
+                       returns=returns)
 
 
 def _cut_legs(chain: Chain, depots: np.ndarray, *, returns: bool) -> tuple[np.ndarray, np.ndarray]:
