@@ -22,6 +22,7 @@ minimises ``sum L + alpha max t_f`` with the legs included.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -172,33 +173,74 @@ def _cut_legs(chain: Chain, depots: np.ndarray, *, returns: bool) -> tuple[np.nd
     return approach, back
 
 
-def _exact_best(chain: Chain, found: list[list[int]], depots: np.ndarray, *, k: int,
-                n_robots: int, robot: RobotParams, alpha: float, returns: bool) -> list[int]:
-    """The cut set of ``found`` (best first) whose exact objective with the depot
-    assignment (:func:`depot_assignment`) is least."""
-    n = len(chain)
-    wt, jt = chain.durations(robot)
-    jl = np.array([j.length for j in chain.joints])
-    wl = np.array([w.length for w in chain.works])
-    best_obj, best = np.inf, found[0]
-    for cuts in found:
+class _ExactObjective:
+    """``sum L + alpha max t_f`` of a cut set with its depot legs, robots matched
+    by :func:`depot_assignment` (segment sums from prefix sums)."""
+
+    def __init__(self, chain: Chain, depots: np.ndarray, *, k: int, n_robots: int,
+                 robot: RobotParams, alpha: float, returns: bool) -> None:
+        wt, jt = chain.durations(robot)
+        jl = np.array([j.length for j in chain.joints])
+        wl = np.array([w.length for w in chain.works])
+        self.n, self.k, self.pad = len(chain), k, n_robots - k
+        # Unrolled twice: cum[i] = total of units 0..i-1 (a work and the joint after it).
+        self.cum_l = np.concatenate([[0.0], np.cumsum(np.tile(wl + jl, 2))])
+        self.cum_t = np.concatenate([[0.0], np.cumsum(np.tile(wt + jt, 2))])
+        self.jl, self.jt = jl, jt
+        self.firsts = [w.xy[0] for w in chain.works]
+        self.lasts = [w.xy[-1] for w in chain.works]
+        self.depots, self.robot, self.alpha, self.returns = depots, robot, alpha, returns
+
+    def __call__(self, cuts: Sequence[int]) -> float:
+        n, k = self.n, self.k
         firsts, lasts, lengths, times = [], [], [], []
         for j in range(k):
             a = cuts[j]
-            b = cuts[(j + 1) % k] if k > 1 else cuts[0] + n
-            if b <= a:
-                b += n
-            idx = np.arange(a + 1, b + 1) % n
-            firsts.append(chain.works[idx[0]].xy[0])
-            lasts.append(chain.works[idx[-1]].xy[-1])
-            lengths.append(float(wl[idx].sum() + jl[idx[:-1]].sum()))
-            times.append(float(wt[idx].sum() + jt[idx[:-1]].sum()))
-        pad = n_robots - k
-        obj = depot_assignment(depots, firsts + [None] * pad, lasts + [None] * pad,
-                               np.array(lengths + [0.0] * pad), np.array(times + [0.0] * pad),
-                               returns=returns, v_e=robot.v_e, alpha=alpha).objective
-        if obj < best_obj - 1e-12:
-            best_obj, best = obj, cuts
+            b = cuts[j + 1] if j + 1 < k else cuts[0] + n
+            # Works a+1..b and the joints between them: units a+1..b less joint b.
+            lengths.append(float(self.cum_l[b + 1] - self.cum_l[a + 1] - self.jl[b % n]))
+            times.append(float(self.cum_t[b + 1] - self.cum_t[a + 1] - self.jt[b % n]))
+            firsts.append(self.firsts[(a + 1) % n])
+            lasts.append(self.lasts[b % n])
+        pad = self.pad
+        return depot_assignment(self.depots, firsts + [None] * pad, lasts + [None] * pad,
+                                np.array(lengths + [0.0] * pad), np.array(times + [0.0] * pad),
+                                returns=self.returns, v_e=self.robot.v_e,
+                                alpha=self.alpha).objective
+
+
+#: Positions each cut is tried on either side in the exact polish of :func:`_exact_best`.
+EXACT_WINDOW = 12
+#: Sweeps of that polish at most.
+EXACT_SWEEPS = 8
+
+
+def _exact_best(chain: Chain, found: list[list[int]], depots: np.ndarray, *, k: int,
+                n_robots: int, robot: RobotParams, alpha: float, returns: bool) -> list[int]:
+    """The cut set of ``found`` (best first) whose exact objective with the depot
+    assignment (:class:`_ExactObjective`) is least, then each cut moved within
+    :data:`EXACT_WINDOW` joints (between its neighbours) while that objective drops."""
+    n = len(chain)
+    exact = _ExactObjective(chain, depots, k=k, n_robots=n_robots, robot=robot, alpha=alpha,
+                            returns=returns)
+    scored = [(exact(c), i) for i, c in enumerate(found)]
+    best_obj, i = min(scored)
+    best = list(found[i])
+    if k == 1:
+        return best
+    for _ in range(EXACT_SWEEPS):
+        moved = False
+        for j in range(k):
+            lo = best[j - 1] + 1 if j > 0 else best[-1] - n + 1
+            hi = best[j + 1] - 1 if j + 1 < k else best[0] + n - 1
+            for c in range(max(lo, best[j] - EXACT_WINDOW), min(hi, best[j] + EXACT_WINDOW) + 1):
+                trial = sorted(((c % n) if t == j else best[t]) for t in range(k))
+                obj = exact(trial)
+                if obj < best_obj - 1e-12:
+                    best_obj, best, moved = obj, trial, True
+                    break
+        if not moved:
+            break
     return best
 
 
