@@ -1,4 +1,4 @@
-"""The ``doublecover`` command line: plan, simulate, bench, generate, demo, show.
+"""The ``doublecover`` command line: plan, simulate, bench, generate, demo, show, report.
 
 A thin layer over the library: ``main(argv)`` parses, calls, writes files
 and turns every :class:`~doublecover.errors.DoubleCoverError` into one line
@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from doublecover.errors import DoubleCoverError, InvalidScenarioError
-from doublecover.scenario import PAPER_WORKSPACE, Scenario, TeamParams, load_config
+from doublecover.scenario import PAPER_WORKSPACE, Scenario, TeamParams
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 3
@@ -157,7 +157,7 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     Returns the scenario and the time spent extracting cracks [s].
     """
     from doublecover.cracks.io import load_crack_map
-    from doublecover.scenario import RobotParams
+    from doublecover.scenario import RobotParams, config_sections
 
     p = Path(path)
     if not p.exists():
@@ -167,23 +167,32 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     if scale is not None and scale <= 0:
         raise InvalidScenarioError(
             f"--scale must be a positive number of metres per pixel, got {scale}")
-    robot, team = (RobotParams(), TeamParams()) if config is None else load_config(config)
+    # The config's keys override the scenario's own and --robots overrides both;
+    # the team is validated once merged (its depots belong to the final size).
+    robot_cfg, team_cfg = ({}, {}) if config is None else config_sections(config)
+    if n_robots is not None:
+        team_cfg["n_robots"] = n_robots
     ws_poly = None if workspace is None else Scenario.rectangle(*workspace)
     timings: dict[str, float] = {}
     data = _scenario_data(p)
     if data is not None:
+        data = dict(data)
+        for key, given in (("robot", robot_cfg), ("team", team_cfg)):
+            own = data.get(key) or {}
+            if given:
+                if not isinstance(own, dict):
+                    raise InvalidScenarioError(f"the scenario's '{key}' section must be a mapping")
+                data[key] = {**own, **given}
         sc = Scenario.from_dict(data)
         if ws_poly is not None:
             sc = sc.replace(workspace=ws_poly)
-        if config is not None:
-            sc = sc.replace(robot=robot, team=team)
     else:
+        robot = RobotParams.from_dict(robot_cfg)
+        team = TeamParams.from_dict(team_cfg)
         t0 = time.perf_counter()
         cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a)
         timings["extract"] = time.perf_counter() - t0
         sc = Scenario(workspace=ws, cracks=cracks, robot=robot, team=team, name=p.stem)
-    if n_robots is not None:
-        sc = sc.replace(team=TeamParams(n_robots=n_robots, alpha=sc.team.alpha))
     if sweep_angle is not None:
         sc = sc.replace(sweep_angle=math.radians(sweep_angle))
     return sc, timings
@@ -301,6 +310,24 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from doublecover.report import load_report_inputs, render_report
+
+    plan_path = Path(args.plan)
+    load_report_inputs(plan_path)  # a missing or broken plan is named before any output
+    out = Path(args.out) if args.out else plan_path.with_name("report.html")
+    if out.is_dir():
+        raise UserError(f"--out {out} is a folder; give the report's file name")
+    if out.exists() and not args.force:
+        raise UserError(f"{out} already exists; pass --force to overwrite it or give "
+                        "another --out")
+    text = render_report(plan_path, out)
+    with _writing_into(out.parent):
+        _write_text(out, text)
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from doublecover.control.simulate import simulate_plan, write_simulation_outputs
     from doublecover.trajectory import Plan
@@ -385,6 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", help="PNG path (default: next to the plan)")
     sp.add_argument("--force", action="store_true")
     sp.set_defaults(func=cmd_show)
+
+    sp = sub.add_parser("report", help="write a self-contained HTML report of a plan.json")
+    sp.add_argument("plan", help="plan.json (metrics.json, schedule.csv and plan.geojson "
+                                 "beside it are used when present)")
+    sp.add_argument("--out", help="HTML file (default: report.html beside the plan)")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing report")
+    sp.set_defaults(func=cmd_report)
 
     sp = sub.add_parser("simulate", help="closed-loop MPC simulation of a plan")
     sp.add_argument("plan")
