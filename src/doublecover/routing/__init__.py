@@ -42,10 +42,25 @@ class Conditions:
     polish : bool
         Reorder the realised items of a tour by or-opt moves where that
         shortens the chain (off under the paper's conditions).
+    vrp : str or None
+        After the polish, reorder the chosen plan's works by OR-Tools
+        vehicle routing (:func:`doublecover.routing.vrp.reorder_split`, one
+        of its ``SCOPES``) and the lawnmower's strip pieces likewise, kept
+        only where the objective drops; None (the default) skips it (see
+        ``benchmarks/results/ordering-2026-12-15.md``: it costs seconds and
+        gains little).
     """
 
     paper: bool = False
     polish: bool = True
+    vrp: str | None = None
+
+    def __post_init__(self) -> None:
+        from doublecover.routing.vrp import SCOPES
+
+        if self.vrp is not None and self.vrp not in SCOPES:
+            raise InvalidScenarioError(
+                f"unknown vrp scope {self.vrp!r} (choose from {', '.join(SCOPES)})")
 
 
 @dataclass(frozen=True)
@@ -135,6 +150,20 @@ def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
     return Allocation(tuple(tour), chain, split)
 
 
+def refine(problem: PlanningProblem, alloc: Allocation) -> Allocation:
+    """``alloc`` with its works reordered by vehicle routing when :class:`Conditions` asks."""
+    cond = problem.conditions
+    if cond.vrp is None or cond.paper or not cond.polish:
+        return alloc
+    from doublecover.routing.vrp import reorder_split
+
+    sc = problem.scenario
+    split = reorder_split(alloc.chain, alloc.split, robot=sc.robot, alpha=sc.team.alpha,
+                          start_positions=problem.start_positions(), workspace=sc.workspace,
+                          scope=cond.vrp)
+    return alloc if split is alloc.split else Allocation(alloc.tour, alloc.chain, split)
+
+
 def get_planner(name: str) -> Planner:
     """The planner registered under ``name``."""
     from doublecover.routing.planners import PLANNERS
@@ -153,4 +182,4 @@ def planner_names() -> list[str]:
 
 
 __all__ = ["Allocation", "Conditions", "Planner", "PlanningProblem", "RoutingResult", "allocate",
-           "get_planner", "planner_names"]
+           "get_planner", "planner_names", "refine"]

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from doublecover.errors import InvalidScenarioError
-from doublecover.routing import Planner, PlanningProblem, RoutingResult, allocate
+from doublecover.routing import Planner, PlanningProblem, RoutingResult, allocate, refine
 from doublecover.routing.tours import scc_tour
 
 
@@ -33,7 +33,7 @@ def plan_scc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingResul
 
 def plan_gmscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingResult:
     """G-mSCC: the SCC tour, realised and split into N balanced sub-paths."""
-    alloc = allocate(problem, scc_tour(problem.graphs.sim))
+    alloc = refine(problem, allocate(problem, scc_tour(problem.graphs.sim)))
     return RoutingResult(alloc.split.robots, alloc.split.connection_length,
                          info={"n_tours": 1, "objective_m": alloc.split.objective})
 

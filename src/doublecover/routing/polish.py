@@ -165,7 +165,7 @@ def _end_distances(works: Sequence[Segment]) -> np.ndarray:
     return np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
 
 
-def _joint(a: Segment, b: Segment, workspace: Polygon | None) -> tuple[Segment, str]:
+def new_joint(a: Segment, b: Segment, workspace: Polygon | None) -> tuple[Segment, str]:
     """A new joint from ``a``'s end to ``b``'s start and its kind.
 
     Straight in a convex workspace, a free path otherwise; a hop (explore
@@ -227,7 +227,7 @@ def polish_works(chain: Chain, workspace: Polygon | None = None) -> Chain:
             joints.append(chain.joints[k])
             kinds.append(chain.joint_kinds[k])
         else:
-            joint, kind = _joint(works[i], works[(i + 1) % n], workspace)
+            joint, kind = new_joint(works[i], works[(i + 1) % n], workspace)
             joints.append(joint)
             kinds.append(kind)
     out = Chain(tuple(works), tuple(joints), tuple(kinds))
@@ -264,7 +264,7 @@ def polish_open(works: list[Segment], joints: list[Segment], kinds: list[str],
             out_j.append(joints[k])
             out_k.append(kinds[k])
         else:
-            joint, kind = _joint(new[i], new[i + 1], workspace)
+            joint, kind = new_joint(new[i], new[i + 1], workspace)
             out_j.append(joint)
             out_k.append(kind)
     before = sum(w.length for w in joints)

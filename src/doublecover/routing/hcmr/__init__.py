@@ -86,7 +86,7 @@ from typing import Any
 
 import numpy as np
 
-from doublecover.routing import PlanningProblem, RoutingResult, allocate
+from doublecover.routing import PlanningProblem, RoutingResult, allocate, refine
 from doublecover.routing.hcmr.basis import (
     CmsSegment,
     Component,
@@ -338,6 +338,8 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
             scc_chosen = True
             best = (-1, alloc)
     i, alloc = best
+    before = alloc.split.objective
+    alloc = refine(problem, alloc)
     report = morse_report(problem, scc, model=model) if scc_chosen else reports[i]
     info = {
         "n_tours": len(pool[:max_allocations]),
@@ -348,6 +350,7 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         "morse_max_excess": float(report.max_excess),
         "chosen_connection_m": float(alloc.chain.connection_lengths().sum()),
         "chosen_scc_tour": scc_chosen,
+        "vrp_gain_m": float(before - alloc.split.objective),
         **cands.stats,
     }
     return RoutingResult(alloc.split.robots, alloc.split.connection_length, info=info)

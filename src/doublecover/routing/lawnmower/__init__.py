@@ -156,6 +156,8 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
     routes = _StripRoutes(problem)
     borders, sweeps = _balanced_borders(problem, routes)
     strips = routes.plan_strips(borders)
+    if problem.conditions.vrp is not None and not problem.conditions.paper:
+        strips = routes.reordered(strips)
     return _routing_result(problem, borders, strips, sweeps=sweeps, n_plans=len(routes.memo),
                            objective=routes.objective(strips))
 

@@ -147,8 +147,9 @@ def _rotate_closed(pieces: list[Piece], reverse: list[bool], D_point: Callable[
 
 
 def _plan_strip(problem: PlanningProblem, x0: float, x1: float, trails: list[Piece],
-                footprints: tuple[shapely.Geometry, shapely.Geometry], moves: _Moves
-                ) -> StripPlan:
+                footprints: tuple[shapely.Geometry, shapely.Geometry], moves: _Moves,
+                vrp: bool = False) -> StripPlan:
+    """One strip's route; ``vrp``: its order also improved by OR-Tools routing."""
     sc = problem.scenario
     robot = sc.robot
     strip = vertical_strip(sc.workspace, x0, x1)
@@ -158,7 +159,12 @@ def _plan_strip(problem: PlanningProblem, x0: float, x1: float, trails: list[Pie
     if not pieces:
         return StripPlan(x0, x1, (), 0, 0, 0.0, 0.0, 0.0)
     pts = np.array([p for pc in pieces for p in (pc.start, pc.end)])
-    order, rev = order_pieces(pieces, moves.matrix(pts))
+    D = moves.matrix(pts)
+    order, rev = order_pieces(pieces, D)
+    if vrp:
+        from doublecover.routing.vrp import improve_open
+
+        order, rev = improve_open(D, order, rev)
     route = [pieces[i] for i in order]
     back = [bool(v) for v in rev]
 

@@ -93,6 +93,17 @@ class _StripRoutes:
     def plan_strips(self, borders: Sequence[float]) -> list[StripPlan]:
         return [self.plan_one(a, b) for a, b in zip(borders[:-1], borders[1:], strict=True)]
 
+    def reordered(self, strips: list[StripPlan]) -> list[StripPlan]:
+        """The final strips with their pieces also ordered by OR-Tools routing, where shorter."""
+        out = []
+        for s in strips:
+            edges = next(k[2] for k, v in self.memo.items() if v is s)
+            trails, near, far = self.by_edges[edges]
+            new = _plan_strip(self.problem, s.x0, s.x1, trails, (near, far), self.moves,
+                              vrp=True)
+            out.append(new if new.length < s.length - 1e-9 else s)
+        return out
+
     def objective(self, strips: list[StripPlan]) -> float:
         """``sum L + alpha max t_f`` of the strips' routes [m]."""
         return (sum(s.length for s in strips)
