@@ -291,9 +291,11 @@ def reorder_split(chain: Chain, split: Split, *, robot: RobotParams, alpha: floa
     The works of ``chain`` (lanes, sweep runs' lanes, crack edges) are the
     pieces of :func:`solve_routes`, seeded with ``split``'s robot paths.
     ``scope="team"`` routes all robots at once (works may change robot; the
-    makespan is priced); ``"robot"`` reorders each robot's own works as one
-    open path.  Joints between works that stay neighbours keep their
-    geometry; new joints follow :func:`doublecover.routing.polish.new_joint`.
+    makespan is priced by a span cost); ``"team-cap"`` likewise with the
+    split's makespan as a hard cap instead (cheaper; only lengths drop);
+    ``"robot"`` reorders each robot's own works as one open path.  Joints
+    between works that stay neighbours keep their geometry; new joints
+    follow :func:`doublecover.routing.polish.new_joint`.
 
     Returns
     -------
