@@ -36,7 +36,9 @@ from doublecover.cracks.geojson import _read_geojson
 from doublecover.cracks.raster import (
     _IMAGE_SUFFIXES,
     _MAT_SUFFIXES,
+    _NPY_SUFFIXES,
     DEFAULT_MIN_SPUR,
+    MAX_LARGE_IMAGE_PIXELS,
     RasterFrame,
     check_crack_mask,
     raster_to_network,
@@ -58,6 +60,8 @@ def load_crack_map(
     workspace: Polygon | None = None,
     scale: float | None = None,
     min_spur: float = DEFAULT_MIN_SPUR,
+    large_image: bool = False,
+    progress: bool = False,
 ) -> tuple[CrackNetwork, Polygon]:
     """Read a crack map and place it in the world.
 
@@ -66,7 +70,9 @@ def load_crack_map(
     path : str or Path
         ``.png`` / ``.jpg`` / ``.jpeg`` image, ``.mat`` skeleton (array
         ``crackGen`` or else the only 2-D numeric array), or ``.geojson`` /
-        ``.json`` LineStrings in metres.
+        ``.json`` LineStrings in metres, or ``.npy`` crack mask (2-D bool or
+        uint8, non-zero = crack; memory-mapped and thinned tile by tile, up to
+        :data:`~doublecover.cracks.raster.MAX_LARGE_IMAGE_PIXELS` pixels).
     workspace : shapely.Polygon, optional
         The workspace W [m]; see the module docstring for the defaults.
     scale : float, optional
@@ -75,6 +81,13 @@ def load_crack_map(
         Spurs (junction-to-tip branches) and isolated fragments shorter than
         this are dropped from raster maps [m]; the design prunes at the
         robot's filling radius ``a``, which is the default's value.
+    large_image : bool
+        Accept PNG/JPG images up to
+        :data:`~doublecover.cracks.raster.MAX_LARGE_IMAGE_PIXELS` pixels
+        instead of :data:`~doublecover.scenario.MAX_IMAGE_PIXELS` (decoded
+        once, then thinned in tiles; the guards against noise still apply).
+    progress : bool
+        Show a progress bar over the tiles of a large mask (stderr).
 
     Returns
     -------
@@ -109,13 +122,15 @@ def load_crack_map(
     if suffix in _GEOJSON_SUFFIXES:
         net = _read_geojson(p)
         return net, workspace if workspace is not None else box(0.0, 0.0, *PAPER_WORKSPACE)
-    if suffix not in _IMAGE_SUFFIXES | _MAT_SUFFIXES:
+    if suffix not in _IMAGE_SUFFIXES | _MAT_SUFFIXES | _NPY_SUFFIXES:
         raise InvalidScenarioError(
             f"unknown crack map type '{p.suffix}' for {p.name} "
-            "(expected .png, .jpg, .jpeg, .mat, .geojson or .json)")
-    mask = read_raster_mask(p)
+            "(expected .png, .jpg, .jpeg, .mat, .npy, .geojson or .json)")
+    mask = read_raster_mask(p, large_image=large_image)
+    large = large_image or suffix in _NPY_SUFFIXES
     net, ws = raster_to_network(mask, workspace=workspace, scale=scale, min_spur=min_spur,
-                                skeletonized=False, name=p.name)
+                                skeletonized=False, name=p.name, progress=progress,
+                                max_pixels=MAX_LARGE_IMAGE_PIXELS if large else None)
     return net, ws
 
 

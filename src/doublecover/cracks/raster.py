@@ -39,13 +39,18 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from shapely.geometry import Polygon, box
 
+from doublecover.cracks.pixels import label_runs, skeleton_graph
 from doublecover.cracks.skeleton import _contract_junction_clusters, _prune, _trace_paths
+from doublecover.cracks.tiles import skeleton_pixels
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import (
     MAX_COMPONENTS_PER_SIDE,
@@ -59,10 +64,19 @@ from doublecover.scenario import (
 )
 
 __all__ = ["check_crack_mask", "frame_for", "raster_to_network", "read_raster_mask",
-           "RasterFrame", "DEFAULT_MIN_SPUR"]
+           "RasterFrame", "DEFAULT_MIN_SPUR", "MAX_LARGE_IMAGE_PIXELS"]
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}
 _MAT_SUFFIXES = {".mat"}
+_NPY_SUFFIXES = {".npy"}
+
+#: Largest mask for large-image extraction [pixels], 40,000 x 40,000: ``.npy``
+#: masks (memory-mapped, read tile by tile) and, with ``large_image=True``
+#: (CLI ``--large-image``), PNG/JPG images, which are decoded once (about one
+#: byte per pixel) and then thinned tile by tile.  The density guards of
+#: :func:`check_crack_mask` still refuse noise and photographs.
+MAX_LARGE_IMAGE_PIXELS = 1_600_000_000
+_TOO_LARGE_HINT = "downscale it and give --scale, or use --large-image for a large crack mask"
 
 #: Default spur / fragment length [m]: the default robot's filling radius a
 #: (the CLI passes the configured ``robot.a``).
@@ -94,51 +108,98 @@ class RasterFrame:
         return np.column_stack((x, y))
 
 
-def read_raster_mask(path: Path) -> np.ndarray:
-    """The boolean crack mask (True = crack) of an image or ``.mat`` file, shape (H, W)."""
-    if path.suffix.lower() in _MAT_SUFFIXES:
+def read_raster_mask(path: Path, *, large_image: bool = False) -> np.ndarray:
+    """The crack mask (non-zero = crack) of an image, ``.mat`` or ``.npy`` file, shape (H, W).
+
+    Images and ``.mat`` arrays come as a bool array in memory; a ``.npy``
+    file (bool or uint8, non-zero = crack) as a read-only memmap, so that
+    :func:`raster_to_network` reads it tile by tile.  ``large_image`` raises
+    the pixel limit of PNG/JPG images to :data:`MAX_LARGE_IMAGE_PIXELS`.
+    """
+    suffix = path.suffix.lower()
+    if suffix in _MAT_SUFFIXES:
         return _read_mat(path) != 0
-    return _image_mask(_read_image_grey(path), path.name)
+    if suffix in _NPY_SUFFIXES:
+        return _read_npy(path)
+    limit = MAX_LARGE_IMAGE_PIXELS if large_image else MAX_IMAGE_PIXELS
+    return _image_mask(_read_image_grey(path, limit), path.name)
 
 
-def _read_image_grey(path: Path) -> np.ndarray:
+def _read_npy(path: Path) -> np.ndarray:
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except FileNotFoundError:
+        raise InvalidScenarioError(f"cannot read crack map {path}: no such file") from None
+    except (OSError, ValueError) as exc:
+        raise InvalidScenarioError(f"cannot read crack map {path}: {exc}") from None
+    if arr.ndim != 2 or arr.dtype not in (np.bool_, np.uint8):
+        raise InvalidScenarioError(
+            f"{path.name}: a .npy crack mask must be a 2-D bool or uint8 array, got "
+            f"{arr.dtype} of shape {arr.shape}")
+    _check_pixels(arr.shape[0], arr.shape[1], path.name, MAX_LARGE_IMAGE_PIXELS)
+    return arr
+
+
+def _read_image_grey(path: Path, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     # Pillow's decompression-bomb guard (a warning from 89 M pixels, an error
-    # from 179 M) is replaced by the explicit MAX_IMAGE_PIXELS.
+    # from 179 M) is replaced by the explicit pixel limit.
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            with Image.open(path) as im:
-                _check_pixels(im.size[1], im.size[0], path.name)
+            with _pillow_limit(max_pixels), Image.open(path) as im:
+                _check_pixels(im.size[1], im.size[0], path.name, max_pixels)
                 im.load()
-                if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P"
-                                                      and "transparency" in im.info):
-                    rgba = im.convert("RGBA")
-                    white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
-                    im2 = Image.alpha_composite(white, rgba)
-                else:
-                    im2 = im
-                grey = np.asarray(im2.convert("L"), dtype=np.uint8)
+                grey = np.asarray(_flatten_alpha(im).convert("L"), dtype=np.uint8)
     except FileNotFoundError:
         raise InvalidScenarioError(f"cannot read crack map {path}: no such file") from None
     except Image.DecompressionBombError:
         raise InvalidScenarioError(
-            f"{path.name} is too large: more than the limit of {MAX_IMAGE_PIXELS:,} pixels for "
-            "crack maps (downscale it and give --scale)") from None
+            f"{path.name} is too large: more than the limit of {max_pixels:,} pixels for "
+            f"crack maps ({_TOO_LARGE_HINT})") from None
     except (OSError, UnidentifiedImageError, ValueError) as exc:
         raise InvalidScenarioError(f"cannot read crack map {path}: {exc}") from None
     return grey
 
 
-def _check_pixels(h_px: int, w_px: int, name: str) -> None:
-    if h_px * w_px > MAX_IMAGE_PIXELS:
+@contextmanager
+def _pillow_limit(max_pixels: int) -> Iterator[None]:
+    """Raise Pillow's own bomb limit to ``max_pixels`` while a large image is read."""
+    from PIL import Image
+
+    old = Image.MAX_IMAGE_PIXELS
+    if max_pixels <= MAX_IMAGE_PIXELS or old is None:
+        yield
+        return
+    Image.MAX_IMAGE_PIXELS = max(old, max_pixels)
+    try:
+        yield
+    finally:
+        Image.MAX_IMAGE_PIXELS = old
+
+
+def _flatten_alpha(im: Any) -> Any:
+    """Composite an image with transparency onto white (opaque images as they are)."""
+    from PIL import Image
+
+    if not (im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info)):
+        return im
+    if im.mode in ("RGBA", "LA") and im.getchannel("A").getextrema() == (255, 255):
+        return im  # fully opaque: compositing would change nothing
+    rgba = im.convert("RGBA")
+    white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
+    return Image.alpha_composite(white, rgba)
+
+
+def _check_pixels(h_px: int, w_px: int, name: str, max_pixels: int = MAX_IMAGE_PIXELS) -> None:
+    if h_px * w_px > max_pixels:
         raise InvalidScenarioError(
             f"{name} is too large: {w_px} x {h_px} = {w_px * h_px:,} pixels, more than the "
-            f"limit of {MAX_IMAGE_PIXELS:,} for crack maps (downscale it and give --scale)")
+            f"limit of {max_pixels:,} for crack maps ({_TOO_LARGE_HINT})")
 
 
-def check_crack_mask(mask: np.ndarray, name: str) -> None:
+def check_crack_mask(mask: np.ndarray, name: str, *, max_pixels: int = MAX_IMAGE_PIXELS) -> None:
     """Refuse a boolean raster (H, W) that is too large or too unlike a crack map.
 
     A crack map is a few thin curves: a small share of the pixels in few
@@ -149,19 +210,21 @@ def check_crack_mask(mask: np.ndarray, name: str) -> None:
     the skeleton's length (:data:`~doublecover.scenario.MAX_SKELETON_SIDES`)
     before tracing.
 
+    ``mask`` may be a bool or uint8 (non-zero = crack) array or memmap;
+    ``max_pixels`` defaults to :data:`~doublecover.scenario.MAX_IMAGE_PIXELS`
+    (:data:`MAX_LARGE_IMAGE_PIXELS` for large masks read tile by tile).
+
     Raises
     ------
     InvalidScenarioError
         Naming the measured value and the limit
-        (:data:`~doublecover.scenario.MAX_IMAGE_PIXELS`,
+        (``max_pixels``,
         :data:`~doublecover.scenario.MAX_CRACK_FRACTION`,
         :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE`).
     """
-    from scipy import ndimage
-
     h_px, w_px = mask.shape
-    _check_pixels(h_px, w_px, name)
-    share = np.count_nonzero(mask) / mask.size
+    _check_pixels(h_px, w_px, name, max_pixels)
+    share = _count_nonzero(mask) / mask.size
     if share > MAX_CRACK_FRACTION:
         raise InvalidScenarioError(
             f"{name} does not look like a crack map: {100 * share:.0f} % of its pixels are "
@@ -169,12 +232,12 @@ def check_crack_mask(mask: np.ndarray, name: str) -> None:
             "(noise or a photograph?)")
     # A central window first: labelling a large noise image takes seconds,
     # its middle alone already has far too many components.
-    win = 2048
+    win = 4096
     r0, c0 = max(0, (h_px - win) // 2), max(0, (w_px - win) // 2)
     centre = mask[r0:r0 + win, c0:c0 + win]
     for part in ((centre, mask) if centre.size < mask.size else (mask,)):
         limit = max(MIN_COMPONENT_LIMIT, int(MAX_COMPONENTS_PER_SIDE * math.sqrt(part.size)))
-        _, n = ndimage.label(part, structure=np.ones((3, 3), dtype=bool))
+        n = label_runs(part)[0]
         if n > limit:
             where = (f"{part.shape[1]} x {part.shape[0]} px image" if part is mask
                      else f"central {part.shape[1]} x {part.shape[0]} px")
@@ -183,9 +246,14 @@ def check_crack_mask(mask: np.ndarray, name: str) -> None:
                 f"in its {where}, more than the limit of {limit:,} (noise or a photograph?)")
 
 
-def _check_skeleton(skel: np.ndarray, name: str) -> None:
+def _count_nonzero(mask: np.ndarray, rows: int = 4096) -> int:
+    """Crack pixels of a mask, a strip of rows at a time (a memmap is never loaded whole)."""
+    return sum(int(np.count_nonzero(mask[r:r + rows])) for r in range(0, mask.shape[0], rows))
+
+
+def _check_skeleton(n_pixels: int, shape: tuple[int, int], name: str) -> None:
     """Refuse a skeleton longer than ``MAX_SKELETON_SIDES`` image sides ``sqrt(H W)``."""
-    sides = float(np.count_nonzero(skel)) / math.sqrt(skel.size)
+    sides = float(n_pixels) / math.sqrt(shape[0] * shape[1])
     if sides > MAX_SKELETON_SIDES:
         raise InvalidScenarioError(
             f"{name} does not look like a crack map: its thinned cracks are {sides:.0f} image "
@@ -257,29 +325,35 @@ def raster_to_network(
     min_spur: float = DEFAULT_MIN_SPUR,
     skeletonized: bool = False,
     name: str = "map",
+    max_pixels: int | None = None,
+    progress: bool = False,
 ) -> tuple[CrackNetwork, Polygon]:
-    """Turn a boolean crack mask (H, W) into a crack network in metres.
+    """Turn a crack mask (H, W) into a crack network in metres.
 
     Parameters are those of :func:`load_crack_map`; ``skeletonized=True``
     skips the thinning step for masks that are already 1 px skeletons.
+    ``mask`` is a bool or uint8 array (non-zero = crack), possibly a
+    memmap; masks over :data:`~doublecover.cracks.tiles.TILE_FROM_PIXELS`
+    are thinned tile by tile (``progress`` shows a bar over the tiles).
+    ``max_pixels`` defaults to :data:`~doublecover.scenario.MAX_IMAGE_PIXELS`
+    for arrays and :data:`MAX_LARGE_IMAGE_PIXELS` for memmaps.
     """
-    from skan.csr import skeleton_to_csgraph
-    from skimage.morphology import skeletonize
-
-    mask = np.asarray(mask, dtype=bool)
+    if not isinstance(mask, np.memmap) or mask.dtype not in (np.bool_, np.uint8):
+        mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2:
         raise InvalidScenarioError(f"{name}: a crack raster must be 2-D, got shape {mask.shape}")
-    if not mask.any():
+    if max_pixels is None:
+        max_pixels = MAX_LARGE_IMAGE_PIXELS if isinstance(mask, np.memmap) else MAX_IMAGE_PIXELS
+    if _count_nonzero(mask) == 0:
         raise InvalidScenarioError(f"empty map: {name} has no crack pixels")
-    check_crack_mask(mask, name)
+    check_crack_mask(mask, name, max_pixels=max_pixels)
     frame = frame_for(mask.shape, workspace=workspace, scale=scale)
-    skel = mask if skeletonized else skeletonize(mask)
-    _check_skeleton(skel, name)
-    if int(skel.sum()) < 2:
+    lin = skeleton_pixels(mask, skeletonized=skeletonized, progress=progress)
+    _check_skeleton(len(lin), mask.shape, name)
+    if len(lin) < 2:
         raise InvalidScenarioError(f"empty map: {name} has no crack longer than one pixel")
-    graph, coords = skeleton_to_csgraph(skel)
-    rows = np.asarray(coords[0])
-    cols = np.asarray(coords[1])
+    graph = skeleton_graph(lin, mask.shape)
+    rows, cols = np.divmod(lin, mask.shape[1])
     paths = _trace_paths(graph.indptr, graph.indices, len(rows))
     pix = np.column_stack((rows, cols)).astype(float)
     paths, pix = _contract_junction_clusters(paths, pix)
@@ -289,4 +363,3 @@ def raster_to_network(
             f"empty map: {name} has no crack longer than min_spur = {min_spur} m")
     polylines = tuple(frame.to_world(pix[p, 0], pix[p, 1], mask.shape[0]) for p in paths)
     return CrackNetwork(polylines), frame.workspace
-
