@@ -16,13 +16,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-__all__ = ["label_runs", "skeleton_graph"]
+__all__ = ["Components", "components", "label_runs", "skeleton_graph"]
 
 # Neighbour offsets (drow, dcol) in ascending raveled order.
 _OFFSETS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)],
@@ -76,8 +78,10 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
 
 @numba.njit(cache=True)
 def _label_runs(mask: np.ndarray, labels: np.ndarray, want_labels: bool
-                ) -> tuple[int, np.ndarray]:  # pragma: no cover
-    """Components of ``mask`` by runs; boxes (n, 4) = (r0, r1, c0, c1), half-open."""
+                ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+                           ]:  # pragma: no cover
+    """Components of ``mask`` by runs: their number, boxes (n, 4) = (r0, r1, c0, c1),
+    half-open, and the runs (row, col0, col1) with their component."""
     h, w = mask.shape
     run_r, run_c0, run_c1, row_start = _runs(mask)
     n_runs = len(run_r)
@@ -122,7 +126,56 @@ def _label_runs(mask: np.ndarray, labels: np.ndarray, want_labels: bool
         if want_labels:
             for cc in range(run_c0[k], run_c1[k]):
                 labels[run_r[k], cc] = i + 1
-    return n, boxes
+    return n, boxes, comp, run_r, run_c0, run_c1
+
+
+@numba.njit(cache=True)
+def _fill(crop: np.ndarray, run_r: np.ndarray, run_c0: np.ndarray, run_c1: np.ndarray,
+          order: np.ndarray, lo: int, hi: int, r0: int, c0: int) -> None:  # pragma: no cover
+    for t in range(lo, hi):
+        k = order[t]
+        for c in range(run_c0[k], run_c1[k]):
+            crop[run_r[k] - r0, c - c0] = True
+
+
+@dataclass(frozen=True)
+class Components:
+    """The 8-connected components of a mask, as runs of crack pixels.
+
+    Attributes
+    ----------
+    n : int
+        Number of components.
+    boxes : (n, 4) int array [px]
+        Half-open bounding boxes ``(row0, row1, col0, col1)``.
+    runs : (m, 3) int array [px]
+        ``(row, col0, col1)`` of every run of crack pixels (half-open).
+    comp : (m,) int array
+        Component of every run.
+    """
+
+    n: int
+    boxes: np.ndarray
+    runs: np.ndarray
+    comp: np.ndarray
+
+    def crops(self) -> Iterator[tuple[int, int, np.ndarray]]:
+        """``(row0, col0, crop)`` per component: its box with only its own pixels set."""
+        order = np.argsort(self.comp, kind="stable")
+        ends = np.searchsorted(self.comp[order], np.arange(self.n + 1))
+        rr, c0s, c1s = (np.ascontiguousarray(self.runs[:, i]) for i in range(3))
+        for k in range(self.n):
+            r0, r1, c0, c1 = (int(v) for v in self.boxes[k])
+            crop = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+            _fill(crop, rr, c0s, c1s, order, int(ends[k]), int(ends[k + 1]), r0, c0)
+            yield r0, c0, crop
+
+
+def components(mask: np.ndarray) -> Components:
+    """The 8-connected components of a bool or uint8 mask (H, W) (non-zero = crack)."""
+    n, boxes, comp, run_r, run_c0, run_c1 = _label_runs(mask, np.zeros((0, 0), np.int32), False)
+    return Components(n=int(n), boxes=boxes, runs=np.column_stack((run_r, run_c0, run_c1)),
+                      comp=comp)
 
 
 def label_runs(mask: np.ndarray, *, labels: bool = False
@@ -147,9 +200,10 @@ def label_runs(mask: np.ndarray, *, labels: bool = False
     >>> n, boxes.tolist()
     (2, [[0, 2, 0, 2], [0, 2, 3, 4]])
     """
-    mask = np.asarray(mask, dtype=bool)
+    if mask.dtype not in (np.bool_, np.uint8):
+        mask = np.asarray(mask, dtype=bool)
     out = np.zeros(mask.shape if labels else (0, 0), dtype=np.int32)
-    n, boxes = _label_runs(mask, out, labels)
+    n, boxes = _label_runs(mask, out, labels)[:2]
     return int(n), boxes, (out if labels else None)
 
 

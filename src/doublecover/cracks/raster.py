@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from shapely.geometry import Polygon, box
 
-from doublecover.cracks.pixels import label_runs, skeleton_graph
+from doublecover.cracks.pixels import Components, components, skeleton_graph
 from doublecover.cracks.skeleton import _contract_junction_clusters, _prune, _trace_paths
 from doublecover.cracks.tiles import skeleton_pixels
 from doublecover.errors import InvalidScenarioError
@@ -222,6 +222,11 @@ def check_crack_mask(mask: np.ndarray, name: str, *, max_pixels: int = MAX_IMAGE
         :data:`~doublecover.scenario.MAX_CRACK_FRACTION`,
         :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE`).
     """
+    _checked_components(mask, name, max_pixels)
+
+
+def _checked_components(mask: np.ndarray, name: str, max_pixels: int) -> Components:
+    """:func:`check_crack_mask`, returning the whole mask's components."""
     h_px, w_px = mask.shape
     _check_pixels(h_px, w_px, name, max_pixels)
     share = _count_nonzero(mask) / mask.size
@@ -237,13 +242,15 @@ def check_crack_mask(mask: np.ndarray, name: str, *, max_pixels: int = MAX_IMAGE
     centre = mask[r0:r0 + win, c0:c0 + win]
     for part in ((centre, mask) if centre.size < mask.size else (mask,)):
         limit = max(MIN_COMPONENT_LIMIT, int(MAX_COMPONENTS_PER_SIDE * math.sqrt(part.size)))
-        n = label_runs(part)[0]
+        comps = components(part)
+        n = comps.n
         if n > limit:
             where = (f"{part.shape[1]} x {part.shape[0]} px image" if part is mask
                      else f"central {part.shape[1]} x {part.shape[0]} px")
             raise InvalidScenarioError(
                 f"{name} does not look like a crack map: {n:,} separate crack-pixel blobs "
                 f"in its {where}, more than the limit of {limit:,} (noise or a photograph?)")
+    return comps
 
 
 def _count_nonzero(mask: np.ndarray, rows: int = 4096) -> int:
@@ -327,6 +334,7 @@ def raster_to_network(
     name: str = "map",
     max_pixels: int | None = None,
     progress: bool = False,
+    tile: int | None = None,
 ) -> tuple[CrackNetwork, Polygon]:
     """Turn a crack mask (H, W) into a crack network in metres.
 
@@ -336,7 +344,8 @@ def raster_to_network(
     memmap; masks over :data:`~doublecover.cracks.tiles.TILE_FROM_PIXELS`
     are thinned tile by tile (``progress`` shows a bar over the tiles).
     ``max_pixels`` defaults to :data:`~doublecover.scenario.MAX_IMAGE_PIXELS`
-    for arrays and :data:`MAX_LARGE_IMAGE_PIXELS` for memmaps.
+    for arrays and :data:`MAX_LARGE_IMAGE_PIXELS` for memmaps; ``tile``
+    forces tiles of that many px (:func:`~doublecover.cracks.tiles.skeleton_pixels`).
     """
     if not isinstance(mask, np.memmap) or mask.dtype not in (np.bool_, np.uint8):
         mask = np.asarray(mask, dtype=bool)
@@ -346,9 +355,10 @@ def raster_to_network(
         max_pixels = MAX_LARGE_IMAGE_PIXELS if isinstance(mask, np.memmap) else MAX_IMAGE_PIXELS
     if _count_nonzero(mask) == 0:
         raise InvalidScenarioError(f"empty map: {name} has no crack pixels")
-    check_crack_mask(mask, name, max_pixels=max_pixels)
+    comps = _checked_components(mask, name, max_pixels)
     frame = frame_for(mask.shape, workspace=workspace, scale=scale)
-    lin = skeleton_pixels(mask, skeletonized=skeletonized, progress=progress)
+    lin = skeleton_pixels(mask, skeletonized=skeletonized, progress=progress,
+                          components=comps, tile=tile)
     _check_skeleton(len(lin), mask.shape, name)
     if len(lin) < 2:
         raise InvalidScenarioError(f"empty map: {name} has no crack longer than one pixel")

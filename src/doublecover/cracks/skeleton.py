@@ -11,43 +11,79 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 
+import numba
 import numpy as np
 
 __all__: list[str] = []
 
 
 def _trace_paths(indptr: np.ndarray, indices: np.ndarray, n: int) -> list[list[int]]:
-    """Paths of a pixel graph between nodes of degree != 2, then isolated cycles."""
-    deg = np.diff(indptr)
-    nbrs = [indices[indptr[i]:indptr[i + 1]].tolist() for i in range(n)]
-    visited: set[tuple[int, int]] = set()
-    paths: list[list[int]] = []
+    """Paths of a pixel graph between nodes of degree != 2, then isolated cycles.
 
-    def walk(start: int, nxt: int) -> list[int]:
-        path = [start]
-        prev, cur = start, nxt
-        visited.add((min(prev, cur), max(prev, cur)))
-        while True:
-            path.append(cur)
-            if deg[cur] != 2 or cur == start:
-                return path
-            a, b = nbrs[cur]
-            step = b if a == prev else a
-            key = (min(cur, step), max(cur, step))
-            if key in visited:
-                return path
-            visited.add(key)
-            prev, cur = cur, step
+    Paths start at the nodes of degree != 2 in index order, along each of
+    their untraced edges in neighbour order, then at the first untraced
+    neighbour of each degree-2 node (cycles); a walk stops at a node of
+    degree != 2, back at its start, or at an edge already traced.
+    """
+    nodes, starts = _trace_kernel(np.asarray(indptr, dtype=np.int64),
+                                  np.asarray(indices, dtype=np.int64), n)
+    flat = nodes.tolist()
+    bounds = starts.tolist()
+    return [flat[bounds[k]:bounds[k + 1]] for k in range(len(bounds) - 1)]
 
-    for node in np.flatnonzero(deg != 2).tolist():
-        for nb in nbrs[node]:
-            if (min(node, nb), max(node, nb)) not in visited:
-                paths.append(walk(node, nb))
-    for node in np.flatnonzero(deg == 2).tolist():
-        nb = nbrs[node][0]
-        if (min(node, nb), max(node, nb)) not in visited:
-            paths.append(walk(node, nb))
-    return paths
+
+@numba.njit(cache=True)
+def _slot(indptr: np.ndarray, indices: np.ndarray, u: int, v: int) -> int:  # pragma: no cover
+    for k in range(indptr[u], indptr[u + 1]):
+        if indices[k] == v:
+            return k
+    return -1
+
+
+@numba.njit(cache=True)
+def _trace_kernel(indptr: np.ndarray, indices: np.ndarray, n: int
+                  ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """All paths as one node array and path offsets (``starts[k]:starts[k + 1]``)."""
+    nnz = indptr[n]
+    seen = np.zeros(nnz, dtype=np.bool_)
+    nodes = np.empty(nnz + n + 1, dtype=np.int64)
+    starts = np.empty(nnz + 2, dtype=np.int64)
+    n_nodes = 0
+    n_paths = 0
+    for phase in range(2):
+        for node in range(n):
+            deg = indptr[node + 1] - indptr[node]
+            if (phase == 0) == (deg == 2):
+                continue
+            last = indptr[node + 1] if phase == 0 else indptr[node] + 1
+            for k0 in range(indptr[node], last):
+                if seen[k0]:
+                    continue
+                starts[n_paths] = n_nodes
+                n_paths += 1
+                prev = node
+                cur = indices[k0]
+                seen[k0] = True
+                seen[_slot(indptr, indices, cur, prev)] = True
+                nodes[n_nodes] = node
+                n_nodes += 1
+                while True:
+                    nodes[n_nodes] = cur
+                    n_nodes += 1
+                    if indptr[cur + 1] - indptr[cur] != 2 or cur == node:
+                        break
+                    a = indices[indptr[cur]]
+                    b = indices[indptr[cur] + 1]
+                    step = b if a == prev else a
+                    k = _slot(indptr, indices, cur, step)
+                    if seen[k]:
+                        break
+                    seen[k] = True
+                    seen[_slot(indptr, indices, step, cur)] = True
+                    prev = cur
+                    cur = step
+    starts[n_paths] = n_nodes
+    return nodes[:n_nodes], starts[:n_paths + 1]
 
 
 def _contract_junction_clusters(paths: list[list[int]], pix: np.ndarray,

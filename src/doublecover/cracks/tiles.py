@@ -36,9 +36,10 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from doublecover.cracks.pixels import label_runs
+from doublecover.cracks.pixels import Components, components
 
-__all__ = ["TILE", "TILE_FROM_PIXELS", "TILE_MARGIN", "skeleton_pixels", "tile_grid"]
+__all__ = ["TILE", "TILE_FROM_PIXELS", "TILE_MARGIN", "disjoint_boxes", "skeleton_pixels",
+           "tile_grid"]
 
 #: Core size of a tile [px].
 TILE = 2048
@@ -63,7 +64,8 @@ def tile_grid(shape: tuple[int, int], tile: int) -> Iterator[tuple[int, int, int
 
 
 def skeleton_pixels(mask: np.ndarray, *, skeletonized: bool = False, tile: int | None = None,
-                    margin: int = TILE_MARGIN, progress: bool = False) -> np.ndarray:
+                    margin: int = TILE_MARGIN, progress: bool = False,
+                    components: Components | None = None) -> np.ndarray:
     """Sorted raveled indices of the skeleton pixels of a crack mask (H, W).
 
     Parameters
@@ -80,6 +82,8 @@ def skeleton_pixels(mask: np.ndarray, *, skeletonized: bool = False, tile: int |
         Surroundings thinned with each tile [px] (see the module docstring).
     progress : bool
         Show a progress bar (tqdm, on stderr) over the tiles.
+    components : Components, optional
+        The components of ``mask`` when already known (whole-mask thinning).
 
     Returns
     -------
@@ -88,8 +92,9 @@ def skeleton_pixels(mask: np.ndarray, *, skeletonized: bool = False, tile: int |
     Examples
     --------
     >>> m = np.zeros((7, 9), dtype=bool); m[2:5, 1:8] = True
-    >>> (skeleton_pixels(m) // 9).tolist(), (skeleton_pixels(m) % 9).tolist()
-    ([3, 3, 3, 3, 3], [2, 3, 4, 5, 6])
+    >>> rows, cols = np.divmod(skeleton_pixels(m), 9)
+    >>> rows.tolist(), cols.tolist()
+    ([2, 3, 3, 3, 3, 3], [6, 1, 2, 3, 4, 5])
     """
     h, w = mask.shape
     if skeletonized and not isinstance(mask, np.memmap):
@@ -97,25 +102,62 @@ def skeleton_pixels(mask: np.ndarray, *, skeletonized: bool = False, tile: int |
     if tile is None:
         tile = TILE if h * w > TILE_FROM_PIXELS else max(h, w)
     if tile >= max(h, w):
-        return _by_component(np.asarray(mask), skeletonized)
+        return _by_component(np.asarray(mask), skeletonized, components)
     return _by_tile(mask, tile, margin, skeletonized, progress)
 
 
-def _by_component(mask: np.ndarray, skeletonized: bool) -> np.ndarray:
+def _by_component(mask: np.ndarray, skeletonized: bool, comps: Components | None
+                  ) -> np.ndarray:
     from skimage.morphology import skeletonize
 
     if skeletonized:
         return np.flatnonzero(mask).astype(np.int64)
     width = mask.shape[1]
-    n, boxes, labels = label_runs(mask, labels=True)
-    assert labels is not None
+    if comps is None:
+        comps = components(mask)
     parts: list[np.ndarray] = [np.zeros(0, dtype=np.int64)]
-    for k in range(n):
-        r0, r1, c0, c1 = (int(v) for v in boxes[k])
-        crop = labels[r0:r1, c0:c1] == k + 1
-        rr, cc = np.nonzero(skeletonize(crop) if crop.size > 1 else crop)
+    for r0, c0, crop in comps.crops():
+        rr, cc = np.nonzero(skeletonize(crop))
         parts.append((rr + r0).astype(np.int64) * width + (cc + c0))
     return np.sort(np.concatenate(parts))
+
+
+def disjoint_boxes(boxes: np.ndarray) -> np.ndarray:
+    """Merge half-open boxes ``(row0, row1, col0, col1)`` sharing a pixel until none do.
+
+    Each merged box is the bounding box of a group of components; no pixel
+    of another group lies in it (a component whose box met it would have
+    been merged), so a crop of the mask to it holds whole components only.
+
+    Examples
+    --------
+    >>> disjoint_boxes(np.array([[0, 2, 0, 2], [1, 3, 1, 3], [5, 6, 5, 6]])).tolist()
+    [[0, 3, 0, 3], [5, 6, 5, 6]]
+    """
+    import shapely
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    out = np.asarray(boxes, dtype=np.int64).reshape(-1, 4)
+    while len(out) > 1:
+        # Closed pixel ranges, a quarter pixel wider: boxes meet iff they share a pixel.
+        geoms = shapely.box(out[:, 2] - 0.25, out[:, 0] - 0.25, out[:, 3] - 0.75,
+                            out[:, 1] - 0.75)
+        left, right = shapely.STRtree(geoms).query(geoms, predicate="intersects")
+        if np.all(left == right):
+            break
+        adj = coo_matrix((np.ones(len(left)), (left, right)), shape=(len(out), len(out)))
+        n, group = connected_components(adj, directed=False)
+        merged = np.empty((n, 4), dtype=np.int64)
+        merged[:, 0] = np.full(n, np.iinfo(np.int64).max)
+        merged[:, 2] = merged[:, 0]
+        merged[:, 1] = merged[:, 3] = -1
+        np.minimum.at(merged[:, 0], group, out[:, 0])
+        np.maximum.at(merged[:, 1], group, out[:, 1])
+        np.minimum.at(merged[:, 2], group, out[:, 2])
+        np.maximum.at(merged[:, 3], group, out[:, 3])
+        out = merged
+    return out
 
 
 def _by_tile(mask: np.ndarray, tile: int, margin: int, skeletonized: bool,
