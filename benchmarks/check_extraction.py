@@ -22,9 +22,9 @@ from doublecover.scenario import RobotParams, Scenario
 
 def summary(path) -> dict[str, float]:
     """The figures of one map's extraction."""
-    net, _ = load_crack_map(path, workspace=Scenario.rectangle(4.7, 4.5))
+    net, ws = load_crack_map(path, workspace=Scenario.rectangle(4.7, 4.5))
     robot = RobotParams()
-    g = build_crack_graph(net, a=robot.a, kappa_max=robot.kappa_max)
+    g = build_crack_graph(net, a=robot.a, kappa_max=robot.kappa_max, workspace=ws)
     return {"polylines": len(net.polylines), "points": sum(len(p) for p in net.polylines),
             "length": net.length, "nodes": len(g.nodes), "edges": len(g.edges),
             "service_length": g.service_length}

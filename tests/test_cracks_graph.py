@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -202,3 +203,97 @@ def test_safety_factor_keeps_buffer_check() -> None:
     for e in g.edges:
         cover = g.segment(e).buffer(A, quad_segs=64)
         assert cover.buffer(1e-12).contains(LineString(e.crack))
+
+
+# ------------------------------------------------- non-convex sites: service inside W
+
+_L_SITE = shapely.Polygon([(0, 0), (6.506, 0), (6.506, 2.455), (2.708, 2.455), (2.708, 7.494),
+                           (0, 7.494)])
+
+
+def _assert_inside_and_covering(g, ws: shapely.Polygon) -> None:
+    segs = shapely.linestrings([g.nodes[[e.u, e.v]] for e in g.edges])
+    assert np.all(shapely.covers(ws, segs))
+    for e, seg in zip(g.edges, segs, strict=True):  # every crack point within a of its edge
+        assert np.all(shapely.distance(seg, shapely.points(e.crack)) <= A)
+
+
+def test_service_path_does_not_cut_a_reflex_corner() -> None:
+    # Fuzz reproducer (boundary family, seed 2): a crack running round the
+    # reflex corner (2.708, 2.455) 1-3 cm inside; all five planners left W.
+    crack = [(2.694, 2.54), (2.69, 2.514), (2.679, 2.488), (2.689, 2.462), (2.702, 2.439),
+             (2.727, 2.428), (2.753, 2.439), (2.779, 2.427), (2.805, 2.441)]
+    net = CrackNetwork.from_lists([crack])
+    blind = build_crack_graph(net, a=A, kappa_max=KAPPA)
+    segs = shapely.linestrings([blind.nodes[[e.u, e.v]] for e in blind.edges])
+    assert not np.all(shapely.covers(_L_SITE, segs))  # the corner is cut without W
+    g = build_crack_graph(net, a=A, kappa_max=KAPPA, workspace=_L_SITE)
+    _assert_inside_and_covering(g, _L_SITE)
+    # Fewest nodes among the simplifications inside W: a brute force agrees.
+    xy = np.asarray(crack, dtype=float)
+    tol = A * (1 - SAFETY)
+    best = next(len(idx) for m in range(len(xy) - 1)
+                for sub in itertools.combinations(range(1, len(xy) - 1), m)
+                for idx in [(0, *sub, len(xy) - 1)]
+                if all(shortcut_is_valid(xy, i, j, tol)
+                       and _L_SITE.covers(LineString([xy[i], xy[j]]))
+                       for i, j in itertools.pairwise(idx)))
+    assert len(g.nodes) == best
+
+
+@settings(max_examples=60, deadline=None)
+@given(r=st.floats(0.005, 0.06), start=st.floats(1.65, 3.5), sweep=st.floats(1.0, 4.5),
+       jitter=st.integers(0, 2**16))
+def test_arcs_round_a_reflex_corner_stay_inside(r: float, start: float, sweep: float,
+                                                jitter: int) -> None:
+    # An arc of radius r round the reflex corner through the site (the
+    # corner's free directions are the angles in (pi/2, 2 pi)), pixel noise.
+    corner = np.array([2.708, 2.455])
+    t = np.linspace(start, min(start + sweep, 2 * math.pi - 0.1), 40)
+    xy = corner + r * np.column_stack((np.cos(t), np.sin(t)))
+    xy += np.random.default_rng(jitter).normal(0.0, 2e-4, xy.shape)
+    if not _L_SITE.covers(LineString(xy)):
+        return  # the noise pushed the crack itself out of W
+    g = build_crack_graph(CrackNetwork((xy,)), a=A, kappa_max=KAPPA, workspace=_L_SITE)
+    _assert_inside_and_covering(g, _L_SITE)
+
+
+def test_admissible_everything_is_the_all_candidate_optimum() -> None:
+    rng = np.random.default_rng(7)
+    xy = np.cumsum(rng.normal(0, 0.02, (60, 2)), axis=0)
+    free = min_node_cover(xy, 0.05, admissible=lambda p, q: np.ones(len(p), dtype=bool))
+    assert np.array_equal(free, min_node_cover(xy, 0.05, candidates_per_tol=np.inf))
+    # Only the polyline's own edges allowed: every vertex is a node.
+    own = min_node_cover(xy, 0.05, admissible=lambda p, q: np.zeros(len(p), dtype=bool))
+    assert own.tolist() == list(range(len(xy)))
+
+
+# ------------------------------------------------- near-coincident cracks
+
+def test_a_crack_drawn_twice_is_refused() -> None:
+    # Fuzz / Hypothesis reproducer: two cracks 7 nm apart over 3 cm.
+    a = np.array([[2.98002376, 1.23706154], [2.93103539, 1.19824931], [2.88295045, 1.15832327],
+                  [2.83052751, 1.12429261], [2.78095747, 1.08622608]])
+    b = np.array([[2.98002376, 1.23706154], [2.95552957, 1.21765543], [2.93125965, 1.19796956],
+                  [2.90587865, 1.17973861], [2.88123834, 1.16051837]])
+    with pytest.raises(InvalidScenarioError, match=r"cracks 0 and 1 run within 1e-06 m of each "
+                                                   r"other for 3\.1 cm .*drawn twice"):
+        build_crack_graph(CrackNetwork((a, b)), a=A, kappa_max=KAPPA)
+    # 5 cm apart, or meeting at a shallow 1 degree angle: both kept whole.
+    apart = CrackNetwork((a, b + [0.0, 0.05]))
+    assert build_crack_graph(apart, a=A, kappa_max=KAPPA).crack_length == pytest.approx(
+        apart.length)
+    t = math.radians(1.0)
+    fork = CrackNetwork.from_lists([[(0, 0), (1, 0)], [(0, 0), (math.cos(t), math.sin(t))]])
+    assert build_crack_graph(fork, a=A, kappa_max=KAPPA).crack_length == pytest.approx(2.0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(xy=smooth_polylines(), offset=st.floats(1e-9, 9e-7), angle=st.floats(0, 2 * math.pi))
+def test_any_crack_drawn_twice_within_a_micrometre_is_refused(xy: np.ndarray, offset: float,
+                                                             angle: float) -> None:
+    if LineString(xy).length <= 2e-3:
+        return
+    twin = xy + offset * np.array([math.cos(angle), math.sin(angle)])
+    with pytest.raises(InvalidScenarioError, match="drawn twice|overlap"):
+        build_crack_graph(CrackNetwork((xy, twin)), a=A, kappa_max=KAPPA)

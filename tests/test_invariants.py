@@ -20,7 +20,7 @@ from shapely.geometry import LineString
 
 from checkers import assert_plan_ok, check_plan
 from doublecover.cracks.generator import generate_crack_network
-from doublecover.errors import InfeasiblePlanError
+from doublecover.errors import InfeasiblePlanError, InvalidScenarioError
 from doublecover.pipeline import plan, prepare
 from doublecover.routing import planner_names
 from doublecover.scenario import CrackNetwork, Scenario, TeamParams
@@ -178,8 +178,9 @@ def test_every_planner_on_many_hypothesis_maps(sc: Scenario, seed: int) -> None:
     check_every_planner(sc, seed=seed)
 
 
-def test_cracks_drawn_twice_are_seen() -> None:
-    # Found by the Hypothesis run: two cracks 7 nm apart over 3 cm.
+def test_cracks_drawn_twice_are_refused() -> None:
+    # Found by the Hypothesis run: two cracks 7 nm apart over 3 cm, which a plan
+    # serviced twice; G_c now refuses them (test_cracks_graph.py has the details).
     a = np.array([[2.98002376, 1.23706154], [2.93103539, 1.19824931], [2.88295045, 1.15832327],
                   [2.83052751, 1.12429261], [2.78095747, 1.08622608]])
     b = np.array([[2.98002376, 1.23706154], [2.95552957, 1.21765543], [2.93125965, 1.19796956],
@@ -187,8 +188,8 @@ def test_cracks_drawn_twice_are_seen() -> None:
     assert runs_along_another(CrackNetwork((a, b)))
     assert not runs_along_another(CrackNetwork((a, b + [0.0, 0.05])))
     sc = Scenario(workspace=WORKSPACE, cracks=CrackNetwork((a, b)), team=TeamParams(n_robots=1))
-    reasons = check_plan(plan(sc, planner="g-mscc"))
-    assert any(r.startswith("[3]") and "2x" in r for r in reasons), reasons
+    with pytest.raises(InvalidScenarioError, match="drawn twice"):
+        plan(sc, planner="g-mscc")
 
 
 def test_a_plan_does_not_depend_on_the_planners_run_before_on_the_same_problem() -> None:

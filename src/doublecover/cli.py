@@ -149,11 +149,12 @@ def _scenario_data(p: Path) -> dict[str, Any] | None:
 
 
 def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence[float] | None,
-                  scale: float | None, config: str | None, sweep_angle: float | None
-                  ) -> tuple[Scenario, dict[str, float]]:
+                  scale: float | None, config: str | None, sweep_angle: float | None,
+                  large_image: bool = False) -> tuple[Scenario, dict[str, float]]:
     """A scenario from a crack map or scenario file plus command-line overrides.
 
-    Raster maps are pruned of spurs shorter than the configured ``robot.a``.
+    Raster maps are pruned of spurs shorter than the configured ``robot.a``;
+    large masks show a progress bar over their tiles on a terminal.
     Returns the scenario and the time spent extracting cracks [s].
     """
     from doublecover.cracks.io import load_crack_map
@@ -179,7 +180,8 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
             sc = sc.replace(robot=robot, team=team)
     else:
         t0 = time.perf_counter()
-        cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a)
+        cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a,
+                                    large_image=large_image, progress=sys.stderr.isatty())
         timings["extract"] = time.perf_counter() - t0
         sc = Scenario(workspace=ws, cracks=cracks, robot=robot, team=team, name=p.stem)
     if n_robots is not None:
@@ -218,7 +220,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     auto = args.sweep_angle == "auto"
     sc, timings = load_scenario(args.map, n_robots=args.robots, workspace=args.workspace,
                                 scale=args.scale, config=args.config,
-                                sweep_angle=None if auto else args.sweep_angle)
+                                sweep_angle=None if auto else args.sweep_angle,
+                                large_image=args.large_image)
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
     if auto:
         result = plan_auto_angle(sc, planner=args.planner, seed=args.seed,
@@ -358,6 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "or the image size times --scale)")
     sp.add_argument("--scale", type=_finite_float, metavar="M_PER_PX",
                     help="image scale [m/px] (default: fit the image to the workspace)")
+    sp.add_argument("--large-image", action="store_true",
+                    help="accept PNG/JPG crack masks up to 1.6 G pixels (decoded once, "
+                         "thinned in tiles; .npy masks are always read tile by tile)")
     sp.add_argument("--config", help="YAML/JSON file with 'robot' and 'team' sections")
     sp.add_argument("--sweep-angle", type=_sweep_angle, default=None, metavar="DEG|auto",
                     help="direction of the sweep lanes [deg] (default: 0, lanes along y); "

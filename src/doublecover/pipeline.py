@@ -80,7 +80,8 @@ def prepare(scenario: Scenario, *, paper_conditions: bool = False) -> Prepared:
     frame = to_planning_frame(scenario)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    crack_graph = build_crack_graph(frame.cracks, a=frame.robot.a, kappa_max=frame.robot.kappa_max)
+    crack_graph = build_crack_graph(frame.cracks, a=frame.robot.a, kappa_max=frame.robot.kappa_max,
+                                    workspace=frame.workspace)
     t1 = time.perf_counter()
     service_lines = [crack_graph.nodes[[e.u, e.v]] for e in crack_graph.edges]
     if paper_conditions:

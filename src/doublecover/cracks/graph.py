@@ -11,7 +11,13 @@ Construction
    must stay smooth, singularities appear at ``kappa a >= 1``).
 2. Overlaps over positive length (a crack retracing itself, two cracks
    running collinearly) are rejected: the edge/interval correspondence would
-   be ambiguous there.
+   be ambiguous there.  So are near-coincident cracks, two cracks within
+   ``COINCIDENT_TOL`` = 1 um of each other along more than
+   ``COINCIDENT_RUN`` = 1 mm (the same crack drawn twice with rounding
+   noise, as a GeoJSON export can do): planned as two cracks they would be
+   serviced twice.  They are refused rather than merged, since which copy
+   is right (and where the two part) is the user's call; cracks that merely
+   meet or cross, even at a shallow angle, are far below that run length.
 3. The network is noded at every crossing and touching point
    (:func:`shapely.unary_union`), nodes of degree != 2 form V_m, and chains
    of degree-2 nodes are merged into branches.  A closed loop without
@@ -22,6 +28,10 @@ Construction
    floating-point error, keeping a later ``shapely`` check "every crack point
    within a of its edge" (``dwithin`` / ``buffer(a)``) true with a margin of
    ~70 nm for the paper's ``a = 6.9 cm``, far below any physical meaning.
+   Where the workspace W is given and a simplified segment would leave it
+   (a branch running within ``a`` round a reflex corner of a non-convex
+   site), the branch is simplified again over the shortcuts inside W only
+   (fewest nodes among those), so the service path stays inside W.
 5. Curvature is estimated at the scale of ``a``: the branch is resampled by
    arc length and the curvature of the circle through the points at
    ``s - a``, ``s``, ``s + a`` is taken.  At that base a one-pixel wobble of
@@ -36,11 +46,12 @@ edges follow branch order and run along each branch from its start.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiLineString
+from shapely.geometry import LineString, MultiLineString, Polygon
 from shapely.strtree import STRtree
 
 from doublecover.cracks.simplify import min_node_cover
@@ -56,6 +67,10 @@ KAPPA_A_LIMIT = 0.6
 SAFETY = 1e-6
 #: Overlaps shorter than this [m] count as touching points, not overlaps.
 _OVERLAP_EPS = 1e-9
+#: Two cracks closer than this [m] ...
+COINCIDENT_TOL = 1e-6
+#: ... along more than this [m] are one crack drawn twice, and refused.
+COINCIDENT_RUN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -148,7 +163,8 @@ def _polyline_length(xy: np.ndarray) -> float:
     return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
-def build_crack_graph(cracks: CrackNetwork, *, a: float, kappa_max: float) -> CrackGraph:
+def build_crack_graph(cracks: CrackNetwork, *, a: float, kappa_max: float,
+                      workspace: Polygon | None = None) -> CrackGraph:
     """Split ``cracks`` into branches and simplify each into a-covering edges.
 
     Parameters
@@ -161,6 +177,10 @@ def build_crack_graph(cracks: CrackNetwork, *, a: float, kappa_max: float) -> Cr
     kappa_max : float
         Largest curvature the tool follows [1/m] > 0; ``kappa_max * a`` must
         not exceed 0.6.
+    workspace : shapely.Polygon, optional
+        The site W: service segments are kept inside it (a branch running
+        within ``a`` of W's boundary, round a reflex corner, is simplified
+        over the shortcuts inside W only).
 
     Returns
     -------
@@ -190,8 +210,13 @@ def build_crack_graph(cracks: CrackNetwork, *, a: float, kappa_max: float) -> Cr
     index = {k: i for i, k in enumerate(vm_keys)}
     nodes: list[np.ndarray] = [np.array(k) for k in vm_keys]
     edges: list[CrackEdge] = []
+    inside = _inside_test(workspace, branches, tol)
     for bi, b in enumerate(branches):
         idx = min_node_cover(b, tol)
+        test = inside[bi]
+        if test is not None and not np.all(test(b[idx[:-1]], b[idx[1:]])):
+            # Only then: the W-aware simplification (exact, a little slower).
+            idx = min_node_cover(b, tol, admissible=test)
         if len(idx) == 2 and _key(b[0]) == _key(b[-1]):
             # A loop entirely within a of its node: keep two edges through the
             # farthest vertex rather than a zero-length self-loop.
@@ -217,6 +242,27 @@ def build_crack_graph(cracks: CrackNetwork, *, a: float, kappa_max: float) -> Cr
     return CrackGraph(nodes=node_arr, edges=tuple(edges),
                       endpoints=frozenset(range(len(vm_keys))), branches=tuple(branches),
                       curvature_violations=violations)
+
+
+def _inside_test(workspace: Polygon | None, branches: list[np.ndarray], tol: float
+                 ) -> list[Callable[[np.ndarray, np.ndarray], np.ndarray] | None]:
+    """Per branch, a segment-inside-W test, or None where no shortcut can leave W.
+
+    A valid shortcut stays within ``tol`` of its branch (Hausdorff, see
+    :mod:`doublecover.cracks.simplify`), so only branches within ``tol`` of
+    W's boundary need the test.
+    """
+    if workspace is None:
+        return [None] * len(branches)
+    ws = shapely.Polygon(workspace)
+    shapely.prepare(ws)
+    lines = np.array([LineString(b) for b in branches] + [None], dtype=object)[:-1]
+    near = shapely.distance(ws.boundary, lines) <= tol
+
+    def inside(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        return np.asarray(shapely.covers(ws, shapely.linestrings(np.stack((p, q), axis=1))))
+
+    return [inside if n else None for n in near.tolist()]
 
 
 def _key(p: np.ndarray) -> tuple[float, float]:
@@ -247,6 +293,30 @@ def _check_overlaps(cracks: CrackNetwork) -> None:
             raise InvalidScenarioError(
                 f"cracks {i} and {j} overlap collinearly near {_fmt(p)}: each stretch of crack "
                 "must belong to one crack only")
+    _check_coincident(lines, tree)
+
+
+def _check_coincident(lines: list[LineString], tree: STRtree) -> None:
+    """Reject two cracks running within ``COINCIDENT_TOL`` along more than ``COINCIDENT_RUN``."""
+    left, right = tree.query(lines, predicate="dwithin", distance=COINCIDENT_TOL)
+    keep = left < right
+    left, right = left[keep], right[keep]
+    if not len(left):
+        return
+    geoms = np.array(lines, dtype=object)
+    halo = shapely.buffer(geoms[np.unique(right)], COINCIDENT_TOL, quad_segs=2)
+    where = {int(k): t for t, k in enumerate(np.unique(right).tolist())}
+    runs = shapely.length(shapely.intersection(
+        geoms[left], halo[[where[int(k)] for k in right.tolist()]]))
+    bad = np.flatnonzero(runs > COINCIDENT_RUN)
+    if len(bad):
+        b = int(bad[0])
+        i, j = int(left[b]), int(right[b])
+        p = shapely.get_coordinates(shapely.intersection(lines[i], halo[where[j]]))[0]
+        raise InvalidScenarioError(
+            f"cracks {i} and {j} run within {COINCIDENT_TOL:g} m of each other for "
+            f"{100 * float(runs[b]):.1f} cm near {_fmt(p)}: the same crack drawn twice? Each "
+            "stretch of crack must belong to one crack only (delete or merge one of them)")
 
 
 def _self_overlap_point(pl: np.ndarray) -> np.ndarray:

@@ -76,6 +76,8 @@ _NPY_SUFFIXES = {".npy"}
 #: byte per pixel) and then thinned tile by tile.  The density guards of
 #: :func:`check_crack_mask` still refuse noise and photographs.
 MAX_LARGE_IMAGE_PIXELS = 1_600_000_000
+#: Image side [px] from which the skeleton-length guard scales with the area.
+SKELETON_DENSITY_FROM_SIDE = 4096
 _TOO_LARGE_HINT = "downscale it and give --scale, or use --large-image for a large crack mask"
 
 #: Default spur / fragment length [m]: the default robot's filling radius a
@@ -259,12 +261,21 @@ def _count_nonzero(mask: np.ndarray, rows: int = 4096) -> int:
 
 
 def _check_skeleton(n_pixels: int, shape: tuple[int, int], name: str) -> None:
-    """Refuse a skeleton longer than ``MAX_SKELETON_SIDES`` image sides ``sqrt(H W)``."""
-    sides = float(n_pixels) / math.sqrt(shape[0] * shape[1])
-    if sides > MAX_SKELETON_SIDES:
+    """Refuse a skeleton longer than ``MAX_SKELETON_SIDES`` image sides ``sqrt(H W)``.
+
+    Beyond :data:`SKELETON_DENSITY_FROM_SIDE` px a side the limit grows
+    with the area rather than the side: a large map of the same crack
+    density as a small one has a skeleton as many sides long as its side is
+    long (a 20,000 px mosaic of U100-like tiles: ~24 sides), while noise
+    thins to a hundred times that density.
+    """
+    side = math.sqrt(shape[0] * shape[1])
+    limit = MAX_SKELETON_SIDES * max(1.0, side / SKELETON_DENSITY_FROM_SIDE)
+    sides = float(n_pixels) / side
+    if sides > limit:
         raise InvalidScenarioError(
             f"{name} does not look like a crack map: its thinned cracks are {sides:.0f} image "
-            f"sides long, more than the limit of {MAX_SKELETON_SIDES:.0f} "
+            f"sides long, more than the limit of {limit:.0f} "
             "(noise, a photograph or texture?)")
 
 

@@ -42,6 +42,7 @@ backward scans (numba kernels; O(sum of reaches) work).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numba
 import numpy as np
@@ -59,7 +60,12 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     ap = p - a
     den = float(ab @ ab)
     t = np.zeros(len(p)) if den == 0.0 else np.clip(ap @ ab / den, 0.0, 1.0)
-    return np.asarray(np.hypot(*(ap - t[:, None] * ab).T))
+    # The nearest point; exactly an end where the projection is clipped, so
+    # that a vertex at distance tol from an end is not pushed over tol by
+    # rounding (the wedge kernels measure it from that end).
+    near = np.asarray(a, dtype=float) + t[:, None] * ab
+    near[t == 1.0] = np.asarray(b, dtype=float)
+    return np.asarray(np.hypot(*(p - near).T))
 
 
 def shortcut_is_valid(xy: np.ndarray, i: int, j: int, tol: float) -> bool:
@@ -207,7 +213,8 @@ def candidate_vertices(xy: np.ndarray, spacing: float) -> np.ndarray:
     return cand
 
 
-def min_node_cover(xy: np.ndarray, tol: float, *, candidates_per_tol: float = 12.0
+def min_node_cover(xy: np.ndarray, tol: float, *, candidates_per_tol: float = 12.0,
+                   admissible: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
                    ) -> np.ndarray:
     """Indices of the fewest vertices whose path covers the polyline within ``tol``.
 
@@ -228,6 +235,14 @@ def min_node_cover(xy: np.ndarray, tol: float, *, candidates_per_tol: float = 12
         sparser than that, as in the brute-force tests).  ``inf`` makes every
         vertex a candidate.  The default cuts the work on 1.5 mm skeleton
         pixels about fourfold.
+    admissible : callable, optional
+        ``admissible(p, q)`` with (M, 2) start and end points gives an (M,)
+        bool array: which shortcut segments ``p -> q`` are allowed at all
+        (the crack graph passes "inside the workspace W", so that the
+        service path cannot cut a reflex corner of a non-convex site).  The
+        polyline's own edges are always allowed, every vertex is then a
+        candidate, and the node count is the minimum over the allowed
+        shortcuts.
 
     Returns
     -------
@@ -251,8 +266,13 @@ def min_node_cover(xy: np.ndarray, tol: float, *, candidates_per_tol: float = 12
     k_total = len(xy)
     if k_total == 2:
         return np.array([0, 1])
-    cand = candidate_vertices(xy, tol / candidates_per_tol)
+    cand = candidate_vertices(xy, tol / candidates_per_tol if admissible is None else 0.0)
     indptr, cols = _forward_rows(xy, tol, cand)
+    if admissible is not None:
+        rows = np.repeat(np.arange(k_total), np.diff(indptr))
+        ok = np.asarray(admissible(xy[rows], xy[cols]), dtype=bool) | (cols == rows + 1)
+        cols = cols[ok]
+        indptr = np.concatenate(([0], np.cumsum(np.bincount(rows[ok], minlength=k_total))))
     parent = _fewest_hops(xy, tol, indptr, cols, cand)
     path = [k_total - 1]
     while path[-1] != 0:

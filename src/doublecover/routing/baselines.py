@@ -221,7 +221,8 @@ def region_problem(polygon: Polygon, polylines: Sequence[np.ndarray], *,
     from doublecover.scenario import CrackNetwork
 
     pieces = clip_cracks(polylines, polygon)
-    cg = (build_crack_graph(CrackNetwork(tuple(pieces)), a=robot.a, kappa_max=robot.kappa_max)
+    cg = (build_crack_graph(CrackNetwork(tuple(pieces)), a=robot.a, kappa_max=robot.kappa_max,
+                            workspace=polygon)
           if pieces else _empty_crack_graph())
     lines = [cg.nodes[[e.u, e.v]] for e in cg.edges]
     dec = (decompose(polygon, lines, r=robot.r, h_max=PAPER_H_FRACTION * robot.r, layout="cell")
