@@ -7,9 +7,10 @@ Every figure comes from a fresh worker process (``python -c``), so peak RSS
   warm extractions, and the whole U100 N = 3 plan (hcmr, and lawnmower for
   comparison) with its time per stage;
 - a synthetic 20,000 x 20,000 px mask (a mosaic of U100-like generated
-  tiles at the shared maps' scale and stroke width, seeded), written once as a ``.npy`` file (read as a memmap, thinned tile by
-  tile) and as a 1-bit PNG (decoded once with ``large_image=True``); with
-  ``--check-untiled`` the tiled result is compared with whole-mask thinning.
+  tiles at the shared maps' scale and stroke width, seeded), written once
+  as a ``.npy`` file (read as a memmap, thinned tile by tile) and as a 1-bit
+  PNG (decoded once with ``large_image=True``); with ``--check-untiled`` the
+  tiled result is compared with whole-mask thinning.
 
     python benchmarks/bench_extraction.py [--repeats 7] [--side 20000] [--check-untiled]
 """
@@ -157,8 +158,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{pbig['net'] == big['net']}")
         if args.check_untiled:
             whole = _worker(_MEASURE, str(npy), "1", json.dumps({**kw, "npy_whole": True}))
-            print(f"  whole-mask thinning in memory (untiled): {whole['wall']:.1f} s wall, peak RSS "
-                  f"{whole['rss_gib']:.2f} GiB; same network as tiled: "
+            print(f"  whole-mask thinning in memory (untiled): {whole['wall']:.1f} s wall, "
+                  f"peak RSS {whole['rss_gib']:.2f} GiB; same network as tiled: "
                   f"{whole['net'] == big['net']}")
     return 0
 

@@ -143,6 +143,7 @@ def _read_npy(path: Path) -> np.ndarray:
 
 
 def _read_image_grey(path: Path, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
+    """The image as uint8 grey levels, or as bool (True = white) for a 1-bit image."""
     from PIL import Image, UnidentifiedImageError
 
     # Pillow's decompression-bomb guard (a warning from 89 M pixels, an error
@@ -153,7 +154,9 @@ def _read_image_grey(path: Path, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarr
             with _pillow_limit(max_pixels), Image.open(path) as im:
                 _check_pixels(im.size[1], im.size[0], path.name, max_pixels)
                 im.load()
-                grey = np.asarray(_flatten_alpha(im).convert("L"), dtype=np.uint8)
+                flat = _flatten_alpha(im)
+                # 1-bit and grey images as they are: no converted copy of a large image.
+                grey = np.asarray(flat if flat.mode in ("1", "L") else flat.convert("L"))
     except FileNotFoundError:
         raise InvalidScenarioError(f"cannot read crack map {path}: no such file") from None
     except Image.DecompressionBombError:
@@ -280,13 +283,19 @@ def _check_skeleton(n_pixels: int, shape: tuple[int, int], name: str) -> None:
 
 
 def _image_mask(grey: np.ndarray, name: str) -> np.ndarray:
+    if grey.dtype == np.bool_:  # a 1-bit image, True = white
+        n_white = int(np.count_nonzero(grey))
+        if n_white in (0, grey.size):
+            raise InvalidScenarioError(f"empty map: {name} has no crack pixels (uniform image)")
+        return np.logical_not(grey) if grey.size - n_white <= n_white else grey
     lo, hi = int(grey.min()), int(grey.max())
     if hi - lo < 16:
         raise InvalidScenarioError(f"empty map: {name} has no crack pixels (uniform image)")
     dark = grey < (lo + hi) / 2.0
-    n_dark = int(dark.sum())
-    # Cracks are the minority class: dark-on-light or light-on-dark.
-    return dark if n_dark <= dark.size - n_dark else ~dark
+    n_dark = int(np.count_nonzero(dark))
+    # Cracks are the minority class: dark-on-light or light-on-dark (in place:
+    # a large image's mask is not copied).
+    return dark if n_dark <= dark.size - n_dark else np.logical_not(dark, out=dark)
 
 
 def _read_mat(path: Path) -> np.ndarray:
