@@ -132,3 +132,34 @@ def test_tiled_extraction_reads_a_memmap(tmp_path) -> None:
     net, ws = raster_to_network(ro, scale=0.002)
     assert ws.bounds == pytest.approx((0.0, 0.0, 4.2, 3.0))
     assert len(net.polylines) == 4  # two strokes crossing once
+
+
+def test_npy_noise_is_still_refused(tmp_path) -> None:
+    from doublecover.cracks.io import load_crack_map
+    from doublecover.errors import InvalidScenarioError
+
+    path = tmp_path / "noise.npy"
+    np.save(path, np.random.default_rng(0).random((3000, 3000)) < 0.05)
+    with pytest.raises(InvalidScenarioError, match="does not look like a crack map"):
+        load_crack_map(path, scale=0.002)
+    np.save(path, np.zeros((4, 5, 6), dtype=bool))
+    with pytest.raises(InvalidScenarioError, match="2-D bool or uint8"):
+        load_crack_map(path, scale=0.002)
+
+
+def test_large_image_flag_and_the_limit_message(tmp_path, capsys) -> None:
+    from PIL import Image
+
+    from doublecover.cli import main
+
+    mask = draw_crack_mask([np.array([[100.0, 50.0], [400.0, 900.0]])], (500, 1000), radius=2)
+    png = tmp_path / "m.png"
+    Image.fromarray(~mask).save(png)
+    code = main(["plan", str(png), "--robots", "1", "--planner", "g-mscc", "--large-image",
+                 "--scale", "0.004", "--out", str(tmp_path / "out")])
+    assert code == 0, capsys.readouterr().err
+    assert (tmp_path / "out" / "plan.json").exists()
+    big = tmp_path / "big.png"
+    Image.new("1", (13_000, 12_000), 1).save(big)
+    assert main(["plan", str(big), "--robots", "1", "--out", str(tmp_path / "o2")]) == 2
+    assert "--large-image" in capsys.readouterr().err

@@ -1,6 +1,9 @@
 """Stage 2, the crack network and the crack graph G_c.
 
-- :mod:`.io` reads crack maps (PNG/JPG images, ``.mat`` skeletons, GeoJSON);
+- :mod:`.io` reads crack maps (PNG/JPG images, ``.mat`` skeletons, ``.npy``
+  masks, GeoJSON); :mod:`.raster`, :mod:`.tiles`, :mod:`.pixels` and
+  :mod:`.skeleton` turn raster maps into crack polylines, :mod:`.rasterize`
+  draws polylines into masks;
 - :mod:`.generator` makes synthetic, seeded crack networks;
 - :mod:`.simplify` is the optimal min-# a-covering polyline simplification;
 - :mod:`.graph` partitions the network into branches and builds G_c.

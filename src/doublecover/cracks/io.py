@@ -3,7 +3,7 @@
 :func:`load_crack_map` checks the shared settings and dispatches on the
 file's suffix:
 
-- raster maps (``.png``, ``.jpg``, ``.jpeg``, ``.mat``) to
+- raster maps (``.png``, ``.jpg``, ``.jpeg``, ``.mat``, ``.npy``) to
   :mod:`doublecover.cracks.raster` (the crack mask, the guards against images
   that are not crack maps, thinning and placement in the world), which traces
   the skeleton with :mod:`doublecover.cracks.skeleton` (paths between

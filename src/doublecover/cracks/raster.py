@@ -1,34 +1,39 @@
-"""Raster crack maps: images and MATLAB skeletons to a crack network (DESIGN stage 1).
+"""Raster crack maps: images, MATLAB skeletons and .npy masks to a crack network (DESIGN stage 1).
 
-Raster maps (``.png``, ``.jpg``, ``.jpeg``, ``.mat``) go through
+Raster maps (``.png``, ``.jpg``, ``.jpeg``, ``.mat``, ``.npy``) go through
 
 1. a binary crack mask: grey images are thresholded half-way between their
    darkest and lightest value and the *minority* side is the crack, so both
-   dark-on-light and light-on-dark maps work; an alpha channel is composited
-   onto white first; for ``.mat`` files every non-zero entry is crack;
-2. :func:`skimage.morphology.skeletonize` (the shared PNGs draw anti-aliased
-   ~5 px lines, the ``.mat`` files are already 1-2 px thin);
-3. the pixel graph of the skeleton from :func:`skan.csr.skeleton_to_csgraph`
-   (8-connected, junction clusters reduced to their minimum spanning tree),
-   traced into paths between junctions and ends by
-   :mod:`doublecover.cracks.skeleton`.  ``skan.Skeleton``
-   builds the same paths, but its numba ``jitclass`` and path walker are not
-   cached on disk and cost ~2 s of JIT compilation on the first call of each
-   process; the pixel-graph kernels are cached, and tracing ~10^4 pixels in
-   Python takes ~20 ms, so the cold first call stays near the warm one;
-   before tracing, masks that are not crack drawings are refused within a
-   second or two (:func:`check_crack_mask`, then the skeleton's length):
-   more than :data:`~doublecover.scenario.MAX_IMAGE_PIXELS` pixels, more
-   than :data:`~doublecover.scenario.MAX_CRACK_FRACTION` of them crack, more
-   connected components than
-   :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE` per image side, or
-   a skeleton longer than :data:`~doublecover.scenario.MAX_SKELETON_SIDES`
-   image sides (noise images and photographs, whose tracing would take
-   minutes and gigabytes);
-4. spur pruning: a branch from a junction to a free end shorter than
+   dark-on-light and light-on-dark maps work; an alpha channel that is not
+   fully opaque is composited onto white first; for ``.mat`` and ``.npy``
+   files every non-zero entry is crack (``.npy`` masks are memory-mapped);
+2. masks that are not crack drawings are refused within a second or two
+   (:func:`check_crack_mask`, one run-length labelling,
+   :func:`doublecover.cracks.pixels.components`): more than
+   :data:`~doublecover.scenario.MAX_IMAGE_PIXELS` pixels (or
+   :data:`MAX_LARGE_IMAGE_PIXELS` for ``.npy`` masks and with
+   ``large_image``), more than :data:`~doublecover.scenario.MAX_CRACK_FRACTION`
+   of them crack, more connected components than
+   :data:`~doublecover.scenario.MAX_COMPONENTS_PER_SIDE` per image side;
+3. thinning with :func:`skimage.morphology.skeletonize`, component by
+   component on their boxes, or in overlapping tiles for large masks
+   (:mod:`doublecover.cracks.tiles`; the shared PNGs draw anti-aliased ~5 px
+   lines, the ``.mat`` files are already 1-2 px thin), then the skeleton's
+   length is checked (at most :data:`~doublecover.scenario.MAX_SKELETON_SIDES`
+   image sides, growing with the area beyond
+   :data:`SKELETON_DENSITY_FROM_SIDE` px: noise images and photographs,
+   whose tracing would take minutes and gigabytes, are refused);
+4. the pixel graph of the skeleton (8-connected, junction clusters reduced
+   to their minimum spanning tree: :func:`doublecover.cracks.pixels.skeleton_graph`,
+   the graph of :func:`skan.csr.skeleton_to_csgraph` built from the pixel
+   list), traced into paths between junctions and ends by
+   :mod:`doublecover.cracks.skeleton` (numba kernels cached on disk, so the
+   cold first call stays near the warm one; ``skan.Skeleton``'s jitclass is
+   not cached and costs ~2 s of compilation per process);
+5. spur pruning: a branch from a junction to a free end shorter than
    ``min_spur`` is removed (repeatedly, never emptying a junction), as is any
    connected fragment shorter than ``min_spur``;
-5. pixel centres (row, col) to metres, y up: ``x = x0 + (col + 0.5) s``,
+6. pixel centres (row, col) to metres, y up: ``x = x0 + (col + 0.5) s``,
    ``y = y0 + (H - row - 0.5) s``.
 
 The placement follows the scale rules of :mod:`doublecover.cracks.io`
