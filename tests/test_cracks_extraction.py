@@ -119,6 +119,15 @@ def test_tiled_extraction_equals_untiled(data: st.DataObject, tile: int) -> None
         assert np.array_equal(a, b)
 
 
+def test_tiles_widen_their_margin_for_thick_strokes() -> None:
+    # 81 px strokes need more thinning passes than the default 64 px margin
+    # absorbs; the depth check widens it, so the tiles still agree.
+    rng = np.random.default_rng(1)
+    mask = draw_crack_mask([rng.uniform([0, 0], [1200, 1500], (3, 2)) for _ in range(3)],
+                           (1200, 1500), radius=40)
+    assert np.array_equal(skeleton_pixels(mask, tile=300), np.flatnonzero(skeletonize(mask)))
+
+
 def test_tiled_extraction_reads_a_memmap(tmp_path) -> None:
     path = tmp_path / "mask.npy"
     mm = np.lib.format.open_memmap(path, mode="w+", dtype=np.bool_, shape=(1500, 2100))

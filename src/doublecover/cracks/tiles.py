@@ -27,7 +27,11 @@ Large masks, tile by tile
     ``margin`` px: the shared maps draw ~5 px lines, the default margin is
     :data:`TILE_MARGIN` = 64 px), the tiled skeleton equals the untiled one
     (tests compare them on random drawings crossing tile borders and
-    corners).  Memory: one crop at a time plus the skeleton pixels.
+    corners; strokes up to ~51 px wide agree with the default margin, ~81 px
+    ones do not).  So each tile checks the depth of its strokes first: where
+    a pixel lies deeper than ``margin / 4`` inside a stroke, the tile's margin
+    is doubled until none does.  Memory: one crop at a time plus the
+    skeleton pixels.
 """
 
 from __future__ import annotations
@@ -162,7 +166,6 @@ def disjoint_boxes(boxes: np.ndarray) -> np.ndarray:
 
 def _by_tile(mask: np.ndarray, tile: int, margin: int, skeletonized: bool,
              progress: bool) -> np.ndarray:
-    from skimage.morphology import skeletonize
     from tqdm import tqdm
 
     h, w = mask.shape
@@ -171,16 +174,41 @@ def _by_tile(mask: np.ndarray, tile: int, margin: int, skeletonized: bool,
     for r0, r1, c0, c1 in tqdm(cores, desc="thinning tiles", unit="tile", disable=not progress,
                                leave=False):
         if skeletonized:
-            core = np.asarray(mask[r0:r1, c0:c1]) != 0
-            rr, cc = np.nonzero(core)
+            rr, cc = np.nonzero(np.asarray(mask[r0:r1, c0:c1]) != 0)
         else:
-            m0, m1 = max(0, r0 - margin), min(h, r1 + margin)
-            n0, n1 = max(0, c0 - margin), min(w, c1 + margin)
-            crop = np.asarray(mask[m0:m1, n0:n1]) != 0
-            if not crop.any():
-                continue
-            sk = skeletonize(crop)[r0 - m0:r1 - m0, c0 - n0:c1 - n0]
-            rr, cc = np.nonzero(sk)
+            rr, cc = _thin_tile(mask, (r0, r1, c0, c1), margin)
         parts.append((rr + r0).astype(np.int64) * w + (cc + c0))
     # Tiles come row-major, pixels inside a tile row-major: a sort gives raster order.
     return np.sort(np.concatenate(parts))
+
+
+def _thin_tile(mask: np.ndarray, core: tuple[int, int, int, int], margin: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Skeleton pixels (row, col) of one core, relative to it, thinned with its surroundings.
+
+    Strokes deeper than a quarter of the margin (chessboard distance to the
+    background, measured by two 1-D minimum filters) would need more thinning
+    passes than the margin absorbs: the margin is doubled until none is.
+    """
+    from scipy.ndimage import minimum_filter1d
+    from skimage.morphology import skeletonize
+
+    h, w = mask.shape
+    r0, r1, c0, c1 = core
+    while True:
+        m0, m1 = max(0, r0 - margin), min(h, r1 + margin)
+        n0, n1 = max(0, c0 - margin), min(w, c1 + margin)
+        crop = np.asarray(mask[m0:m1, n0:n1]) != 0
+        if not crop.any():
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        size = 2 * (margin // 4) + 1
+        deep = minimum_filter1d(minimum_filter1d(crop.view(np.uint8), size, axis=0,
+                                                 mode="constant"), size, axis=1,
+                                mode="constant").any()
+        whole = m0 == 0 and n0 == 0 and m1 == h and n1 == w
+        if not deep or whole:
+            break
+        margin *= 2
+    sk = skeletonize(crop)[r0 - m0:r1 - m0, c0 - n0:c1 - n0]
+    rr, cc = np.nonzero(sk)
+    return rr, cc
