@@ -172,3 +172,15 @@ def test_large_image_flag_and_the_limit_message(tmp_path, capsys) -> None:
     Image.new("1", (13_000, 12_000), 1).save(big)
     assert main(["plan", str(big), "--robots", "1", "--out", str(tmp_path / "o2")]) == 2
     assert "--large-image" in capsys.readouterr().err
+
+
+@settings(max_examples=80, deadline=None)
+@given(mask=random_masks(60), depth=st.integers(1, 6), blob=st.integers(0, 20))
+def test_deep_pixel_check_is_the_chessboard_distance(mask: np.ndarray, depth: int,
+                                                     blob: int) -> None:
+    from doublecover.cracks.tiles import _has_deep_pixels
+
+    mask = mask.copy()
+    mask[:blob, :blob] = True  # a solid block, so that deep pixels occur
+    dist = ndimage.distance_transform_cdt(np.pad(mask, 1), metric="chessboard")
+    assert _has_deep_pixels(mask, depth) == bool((dist > depth).any())

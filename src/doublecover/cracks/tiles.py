@@ -190,7 +190,6 @@ def _thin_tile(mask: np.ndarray, core: tuple[int, int, int, int], margin: int
     background, measured by two 1-D minimum filters) would need more thinning
     passes than the margin absorbs: the margin is doubled until none is.
     """
-    from scipy.ndimage import minimum_filter1d
     from skimage.morphology import skeletonize
 
     h, w = mask.shape
@@ -201,14 +200,28 @@ def _thin_tile(mask: np.ndarray, core: tuple[int, int, int, int], margin: int
         crop = np.asarray(mask[m0:m1, n0:n1]) != 0
         if not crop.any():
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        size = 2 * (margin // 4) + 1
-        deep = minimum_filter1d(minimum_filter1d(crop.view(np.uint8), size, axis=0,
-                                                 mode="constant"), size, axis=1,
-                                mode="constant").any()
         whole = m0 == 0 and n0 == 0 and m1 == h and n1 == w
-        if not deep or whole:
+        if whole or not _has_deep_pixels(crop, margin // 4):
             break
         margin *= 2
     sk = skeletonize(crop)[r0 - m0:r1 - m0, c0 - n0:c1 - n0]
     rr, cc = np.nonzero(sk)
     return rr, cc
+
+
+def _has_deep_pixels(crop: np.ndarray, depth: int) -> bool:
+    """Whether a crack pixel of ``crop`` is more than ``depth`` px (chessboard) from background.
+
+    Such a pixel is the centre of a solid square of side ``2 depth + 1``,
+    which holds a whole aligned block of side ``depth // 2``: blocks first
+    (cheap, and enough to clear thin cracks), then two 1-D minimum filters.
+    """
+    from scipy.ndimage import minimum_filter1d
+
+    b = max(1, depth // 2)
+    hc, wc = crop.shape[0] // b * b, crop.shape[1] // b * b
+    if not crop[:hc, :wc].reshape(hc // b, b, wc // b, b).all(axis=(1, 3)).any():
+        return False
+    size = 2 * depth + 1
+    eroded = minimum_filter1d(crop.view(np.uint8), size, axis=0, mode="constant")
+    return bool(minimum_filter1d(eroded, size, axis=1, mode="constant").any())
