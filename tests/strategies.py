@@ -111,3 +111,24 @@ def small_polylines(draw: st.DrawFn, max_points: int = 9) -> np.ndarray:
     if len(xy) < 2:
         xy = np.array([[0.0, 0.0], [1.0, 0.0]])
     return xy
+
+
+@st.composite
+def mosaic_sites(draw: st.DrawFn, *, tile: float = 1.5) -> tuple[Polygon, CrackNetwork]:
+    """A site of 2 x 2 to 3 x 3 generated ``tile``-metre tiles at low density, plus
+    up to two straight cracks running across the whole site (so region borders
+    must cut some cracks)."""
+    kx, ky = draw(st.integers(2, 3)), draw(st.integers(2, 3))
+    seed = draw(st.integers(0, 2**32 - 1))
+    density = draw(st.floats(35.0, 60.0))
+    polylines: list[np.ndarray] = []
+    for i in range(kx):
+        for j in range(ky):
+            net = generate_crack_network(box(0.0, 0.0, tile, tile), density=density,
+                                         distribution="uniform",
+                                         rng=np.random.default_rng([seed, i, j]))
+            polylines += [p + np.array([i * tile, j * tile]) for p in net.polylines]
+    for _ in range(draw(st.integers(0, 2))):
+        y0, y1 = (draw(st.floats(0.1, ky * tile - 0.1)) for _ in range(2))
+        polylines.append(np.array([[0.05, y0], [kx * tile - 0.05, y1]]))
+    return box(0.0, 0.0, kx * tile, ky * tile), CrackNetwork(tuple(polylines))

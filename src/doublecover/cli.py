@@ -214,15 +214,25 @@ def _summary(m: dict[str, Any]) -> str:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from doublecover.pipeline import plan, plan_auto_angle
+    from doublecover.regions import plan_regions, resolve_regions
 
     auto = args.sweep_angle == "auto"
     sc, timings = load_scenario(args.map, n_robots=args.robots, workspace=args.workspace,
                                 scale=args.scale, config=args.config,
                                 sweep_angle=None if auto else args.sweep_angle)
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
+    if args.jobs is not None and args.jobs < 1:
+        raise InvalidScenarioError(f"--jobs must be at least 1, got {args.jobs}")
+    k = resolve_regions(sc, args.regions)
+    if auto and k > 1:
+        raise UserError(f"--sweep-angle auto plans the site whole, but it is cut into {k} "
+                        "regions; give an angle, or --regions 1")
     if auto:
         result = plan_auto_angle(sc, planner=args.planner, seed=args.seed,
                                  extra_timings=timings)
+    elif k > 1:
+        result = plan_regions(sc, planner=args.planner, seed=args.seed, regions=k,
+                              jobs=args.jobs, scheduler=args.scheduler, extra_timings=timings)
     else:
         result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings)
     with _writing_into(Path(args.out)):
@@ -363,6 +373,15 @@ def build_parser() -> argparse.ArgumentParser:
                     help="direction of the sweep lanes [deg] (default: 0, lanes along y); "
                          "'auto': the best of 0, 90 deg and the site's and cracks' principal "
                          "directions, each ranked by a quick g-mscc plan")
+    sp.add_argument("--regions", default="auto", metavar="auto|K",
+                    help="cut the site into K regions of balanced work, planned in parallel "
+                         "and joined (default: auto, one region per ~800 s of nominal work, "
+                         "and none below three regions' worth)")
+    sp.add_argument("--jobs", type=_positive_int, default=None, metavar="J",
+                    help="local worker processes for the regions (default: every core)")
+    sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="plan the regions on this Dask distributed scheduler instead "
+                         "(same plan as --jobs)")
     common_plan(sp, None)
     sp.set_defaults(func=cmd_plan)
 

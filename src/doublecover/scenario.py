@@ -41,9 +41,10 @@ MAX_ROBOTS = 1000
 #: Largest site in sensing footprints, ``area(W) / r**2``: about 2,600x the
 #: paper's site (380 footprints), a 236 m x 236 m square for the paper's r.
 MAX_SITE_FOOTPRINTS = 1_000_000
-#: Largest total crack length in filling radii, ``length / a``: about 230x the
-#: densest shared map (U100: 15 m, 217 radii), 3.45 km for the paper's a.
-MAX_CRACK_RADII = 50_000
+#: Largest total crack length in filling radii, ``length / a``: about 2,300x the
+#: densest shared map (U100: 15 m, 217 radii), 34.5 km for the paper's a; the
+#: 1,000x mosaic of ``doublecover.regions`` (15 km) fits.
+MAX_CRACK_RADII = 500_000
 #: Largest raster crack map [pixels], about 12,200 x 12,200 (Pillow warns from
 #: 89 M pixels and refuses from 179 M; this limit replaces its guess).
 MAX_IMAGE_PIXELS = 150_000_000

@@ -1,0 +1,586 @@
+"""Regions for large sites: cut, plan each region on its own, join into one plan.
+
+A site many times the paper's is cut into regions of about
+:data:`REGION_WORK_S` seconds of nominal work each, every region is planned
+independently (any planner, :func:`doublecover.pipeline.plan` on a
+sub-scenario), in parallel on local processes or a Dask cluster, and the
+region plans are joined into one :class:`~doublecover.trajectory.Plan` whose
+metrics are those of the whole site.  Not to be confused with
+:mod:`doublecover.decomposition.regions` (stage 3, A_c and A_w).
+
+Choices
+-------
+Nominal work of a piece of the site [s]: ``L / v_s + max(0, A - 2 r L) /
+(2 r v_e)``, crack length L serviced at v_s plus what the service does not
+sense already (its 2r-wide band) swept in lanes 2r apart at v_e.  Regions
+are balanced on it, not on area.
+
+Cutting and robots, one recursive bisection of the site's bounding box in
+the planning frame (lanes along y), always across the longer side.  A cell
+with n > 1 robots is cut in the ratio n // 2 : n - n // 2 of its work, its
+K regions following in proportion; a cell with one robot is cut into its k
+regions, halves of k // 2 : k - k // 2 regions' work, all driven by that
+robot; a cell meant for one region is a region, planned with all its robots.
+So every robot's share of the work is balanced by the cuts themselves (no
+integer apportionment of robots to unequal regions), N >= K gives each
+region at least one robot, and N < K gives each robot a run of neighbouring
+regions (depth-first order), which it drives in order, each forwards or
+backwards as a dynamic programme finds shortest, with a transit between them
+(a free path inside W; the only place a robot leaves its own regions).
+
+The cut line comes from a 1-D search over candidate lines: among those
+within :data:`BALANCE_WINDOW` of a region's work from the balanced line, the
+one crossing the fewest crack segments, so region borders run between
+cracks where they can.  A crack that still crosses a border is cut there,
+and each piece is serviced once by the region that holds it (as S-mSCC does
+at its strip borders; pieces shorter than
+:data:`~doublecover.routing.baselines.MIN_PIECE` are dropped, the
+neighbour's piece ends at the same point).  Each side must keep some crack
+and stay one connected polygon, else the candidate is skipped.
+
+``K = auto``: one region per :data:`REGION_WORK_S` of work, and no cut at
+all below :data:`AUTO_MIN_REGIONS` regions' worth, so maps of the paper's
+size plan exactly as in one piece.  Region k is planned with the seed
+``SeedSequence([seed, k])``: the plan depends on the seed and the cut only,
+never on where or in which order the regions ran.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely import affinity
+from shapely.geometry import LineString, Polygon, box
+
+from doublecover.errors import InvalidScenarioError
+from doublecover.graphs import free_path
+from doublecover.metrics import evaluate
+from doublecover.pipeline import plan, prepare, to_planning_frame
+from doublecover.routing.baselines import clip_cracks
+from doublecover.scenario import CrackNetwork, RobotParams, Scenario, TeamParams
+from doublecover.trajectory import Mode, Plan, RobotPath, Segment
+
+#: Nominal work per region [s]: about one paper-sized (4.7 m x 4.5 m) tile at
+#: density 100 (~800 s: 15 m of cracks, 21 m^2), which HCMR plans in ~1 s.
+REGION_WORK_S = 800.0
+#: ``auto`` cuts only sites of at least this many regions' work (~2,400 s),
+#: so every map of the paper's size (the densest shared map ~800 s) is
+#: planned in one piece.
+AUTO_MIN_REGIONS = 3.0
+#: A cut line may miss the balanced one by this share of one region's work
+#: when that lets it cross fewer cracks.
+BALANCE_WINDOW = 0.05
+#: Candidate cut lines per leaf of the cell being cut (at least 400, at most
+#: :data:`MAX_CANDIDATES`).
+CANDIDATES_PER_LEAF = 40
+MAX_CANDIDATES = 40_000
+
+
+def nominal_work(area: float | np.ndarray, crack_length: float | np.ndarray,
+                 robot: RobotParams) -> np.ndarray:
+    """Nominal work of a piece of site [s] (module docstring).
+
+    >>> float(nominal_work(21.15, 14.97, RobotParams()).round(1))
+    797.4
+    """
+    a = np.asarray(area, dtype=float)
+    length = np.asarray(crack_length, dtype=float)
+    band = 2.0 * robot.r
+    return length / robot.v_s + np.maximum(0.0, a - band * length) / (band * robot.v_e)
+
+
+@dataclass(frozen=True)
+class Region:
+    """One region of a cut site.
+
+    Attributes
+    ----------
+    polygon : shapely.Polygon
+        The region in world coordinates [m]; the regions tile W.
+    cracks : tuple of (K, 2) float arrays [m]
+        The crack pieces inside it.
+    work : float
+        Nominal work estimate [s].
+    robots : int
+        Robots that plan it together (>= 1).
+    group : int
+        Regions of one group (consecutive, one robot each when there are
+        several) are driven in order by the same robot.
+    """
+
+    polygon: Polygon
+    cracks: tuple[np.ndarray, ...]
+    work: float
+    robots: int = 1
+    group: int = 0
+
+
+@dataclass(frozen=True)
+class _Segments:
+    """Crack segments in the planning frame: ends (M, 2, 2) [m] and lengths (M,) [m]."""
+
+    ends: np.ndarray
+    length: np.ndarray
+
+    def split(self, axis: int, c: float) -> tuple[_Segments, _Segments]:
+        """The segments below and above the line ``x[axis] = c``, crossing ones cut there."""
+        s0, s1 = self.ends[:, 0, axis], self.ends[:, 1, axis]
+        lo = np.minimum(s0, s1) < c
+        hi = np.maximum(s0, s1) > c
+        cross = lo & hi
+        t = (c - s0[cross]) / (s1[cross] - s0[cross])
+        at = self.ends[cross, 0] + t[:, None] * (self.ends[cross, 1] - self.ends[cross, 0])
+        first = np.stack([self.ends[cross, 0], at], axis=1)
+        second = np.stack([at, self.ends[cross, 1]], axis=1)
+        below = s0[cross] < c
+        parts_lo = np.where(below[:, None, None], first, second)
+        parts_hi = np.where(below[:, None, None], second, first)
+        keep_lo, keep_hi = lo & ~cross, ~lo & ~cross
+        return (_Segments.of(np.concatenate([self.ends[keep_lo], parts_lo])),
+                _Segments.of(np.concatenate([self.ends[keep_hi], parts_hi])))
+
+    @staticmethod
+    def of(ends: np.ndarray) -> _Segments:
+        return _Segments(ends, np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1))
+
+    def length_below(self, axis: int, cand: np.ndarray) -> np.ndarray:
+        """Crack length below each line ``x[axis] = c`` of ``cand``, exactly [m].
+
+        A segment spanning ``[a, b]`` on the axis adds ``L (c - a) / (b - a)``
+        clipped to ``[0, L]``: sums over sorted starts and ends.
+        """
+        xs = self.ends[:, :, axis]
+        a, b = xs.min(axis=1), xs.max(axis=1)
+        flat = b - a <= 1e-12
+        d = np.where(flat, 0.0, self.length / np.where(flat, 1.0, b - a))
+
+        def below(key: np.ndarray, w: np.ndarray, side: str) -> np.ndarray:
+            o = np.argsort(key)
+            cum = np.concatenate([[0.0], np.cumsum(w[o])])
+            return cum[np.searchsorted(key[o], cand, side=side)]  # type: ignore[call-overload]
+
+        done = below(b, self.length, "right")
+        slope = below(a, d, "left") - below(b, d, "right")
+        offset = below(a, d * a, "left") - below(b, d * a, "right")
+        return done + cand * slope - offset
+
+
+def _segments(cracks: CrackNetwork) -> _Segments:
+    return _Segments.of(np.concatenate([np.stack([p[:-1], p[1:]], axis=1)
+                                        for p in cracks.polylines]))
+
+
+def auto_regions(scenario: Scenario) -> int:
+    """The number of regions ``auto`` cuts ``scenario`` into (1: planned whole).
+
+    >>> from doublecover.cracks.generator import demo_scenario
+    >>> auto_regions(demo_scenario())
+    1
+    """
+    work = float(nominal_work(scenario.workspace.area, scenario.cracks.length, scenario.robot))
+    if work < AUTO_MIN_REGIONS * REGION_WORK_S:
+        return 1
+    return math.ceil(work / REGION_WORK_S)
+
+
+def cut_site(scenario: Scenario, k: int) -> list[Region]:
+    """Cut ``scenario``'s site into about ``k`` regions and share out its robots.
+
+    Recursive bisection (module docstring): the leaves' robots add up to N
+    and their order is depth first, so each group's regions are consecutive.
+    Fewer regions come back where no admissible cut exists (every candidate
+    line would leave a side without cracks or in pieces).
+    """
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise InvalidScenarioError(f"the number of regions must be a whole number >= 1, got {k!r}")
+    n = scenario.team.n_robots
+    if k == 1:
+        return [Region(scenario.workspace, scenario.cracks.polylines,
+                       float(nominal_work(scenario.workspace.area, scenario.cracks.length,
+                                          scenario.robot)), n, 0)]
+    frame = to_planning_frame(scenario)
+    leaves: list[_Leaf] = []
+    _bisect(frame.workspace, frame.workspace.bounds, _segments(frame.cracks), n, int(k),
+            frame.robot, leaves)
+    polylines = scenario.cracks.polylines
+    tree = shapely.STRtree([LineString(p) for p in polylines])
+    out = []
+    for leaf in leaves:
+        piece = box(*leaf.cell)
+        if scenario.sweep_angle != 0.0:
+            piece = affinity.rotate(piece, scenario.sweep_angle, origin=(0, 0), use_radians=True)
+        poly = scenario.workspace.intersection(piece)
+        near = np.sort(tree.query(poly, predicate="intersects"))
+        pieces = tuple(clip_cracks([polylines[i] for i in near], poly))
+        length = sum(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in pieces)
+        out.append(Region(poly, pieces, float(nominal_work(poly.area, length, scenario.robot)),
+                          leaf.robots, leaf.group))
+    return out
+
+
+@dataclass(frozen=True)
+class _Leaf:
+    cell: tuple[float, float, float, float]
+    robots: int
+    group: int
+
+
+def _bisect(ws: Polygon, cell: tuple[float, float, float, float], segs: _Segments, n: int,
+            k: int, robot: RobotParams, out: list[_Leaf], group: int | None = None) -> None:
+    """Append the leaves of ``cell`` (``n`` robots, meant for ``k`` regions) to ``out``.
+
+    Cells with several robots are cut in the ratio of their robots (n // 2 :
+    n - n // 2), their regions following in proportion; a cell with one
+    robot is cut into its ``k`` regions, all of that robot's group.  A cell
+    meant for one region is a leaf, with all its robots.
+    """
+    if n == 1 and group is None:
+        group = len({leaf.group for leaf in out})
+    if k <= 1:
+        out.append(_Leaf(cell, n, len({leaf.group for leaf in out}) if group is None else group))
+        return
+    if n > 1:
+        n1 = n // 2
+        frac = n1 / n
+        k1 = min(k - 1, max(1, round(k * frac)))
+    else:
+        n1, k1 = 1, k // 2
+        frac = k1 / k
+    x0, y0, x1, y1 = cell
+    first = 0 if (x1 - x0) >= (y1 - y0) else 1
+    for axis in (first, 1 - first):
+        c = _cut_line(ws, cell, segs, axis, frac, k, robot)
+        if c is not None:
+            lo = (x0, y0, c, y1) if axis == 0 else (x0, y0, x1, c)
+            hi = (c, y0, x1, y1) if axis == 0 else (x0, c, x1, y1)
+            n2 = n - n1 if n > 1 else 1
+            below, above = segs.split(axis, c)
+            _bisect(ws, lo, below, n1, k1, robot, out, group)
+            _bisect(ws, hi, above, n2, k - k1, robot, out, group)
+            return
+    out.append(_Leaf(cell, n, len({leaf.group for leaf in out}) if group is None else group))
+
+
+def _cut_line(ws: Polygon, cell: tuple[float, float, float, float], segs: _Segments, axis: int,
+              frac: float, k: int, robot: RobotParams) -> float | None:
+    """The coordinate of the best admissible cut of ``cell`` across ``axis``, or None."""
+    lo, hi = cell[axis], cell[axis + 2]
+    m = int(min(MAX_CANDIDATES, max(400, CANDIDATES_PER_LEAF * k)))
+    cand = lo + (hi - lo) * (np.arange(1, m) / m)
+    area_lo, area_all = _area_below(ws, cell, axis, cand)
+    xs = segs.ends[:, :, axis]
+    smin, smax = xs.min(axis=1), xs.max(axis=1)
+    len_lo = segs.length_below(axis, cand)
+    len_all = float(segs.length.sum())
+    w_lo = nominal_work(area_lo, len_lo, robot)
+    w_hi = nominal_work(area_all - area_lo, len_all - len_lo, robot)
+    total = w_lo + w_hi
+    miss = np.abs(w_lo - frac * total) / np.maximum(total / k, 1e-12)
+    crossings = (np.searchsorted(np.sort(smin), cand, side="left")
+                 - np.searchsorted(np.sort(smax), cand, side="right"))
+    both = (len_lo > 0) & (len_lo < len_all)
+    window = both & (miss <= miss[both].min() + BALANCE_WINDOW) if both.any() else both
+    rank = np.lexsort((miss, np.where(window, crossings, np.iinfo(np.int64).max)))
+    for i in rank[: 8]:
+        if not both[i]:
+            break
+        c = float(cand[i])
+        if _connected_sides(ws, cell, axis, c):
+            return c
+    return None
+
+
+def _area_below(ws: Polygon, cell: tuple[float, float, float, float], axis: int,
+                cand: np.ndarray) -> tuple[np.ndarray, float]:
+    """area(W cap cell below each candidate line) and area(W cap cell) [m^2]."""
+    x0, y0, x1, y1 = cell
+    whole = shapely.intersection(ws, box(*cell))
+    if abs(whole.area - box(*cell).area) <= 1e-12 * max(1.0, whole.area):
+        other = (y1 - y0) if axis == 0 else (x1 - x0)
+        return (cand - cell[axis]) * other, float(whole.area)
+    boxes = (shapely.box(x0, y0, cand, y1) if axis == 0 else shapely.box(x0, y0, x1, cand))
+    return shapely.area(shapely.intersection(whole, boxes)), float(whole.area)
+
+
+def _connected_sides(ws: Polygon, cell: tuple[float, float, float, float], axis: int,
+                     c: float) -> bool:
+    x0, y0, x1, y1 = cell
+    sides = ((x0, y0, c, y1), (c, y0, x1, y1)) if axis == 0 else ((x0, y0, x1, c), (x0, c, x1, y1))
+    return all(isinstance(p := ws.intersection(box(*s)), Polygon) and not p.is_empty
+               for s in sides)
+
+
+# ----------------------------------------------------------------- planning
+
+@dataclass(frozen=True)
+class RegionTask:
+    """What one worker plans: a region's own scenario, the planner and its seed."""
+
+    index: int
+    scenario: Scenario
+    planner: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class RegionResult:
+    """A planned region.
+
+    Attributes
+    ----------
+    index : int
+    plan : Plan
+        The region's own plan (world frame, the region's metrics).
+    service_lines : (E, 2, 2) float array [m]
+        The region's service segments (G_c edges), world frame.
+    free : Polygon or MultiPolygon
+        The region's A_w (the region minus its own A_c), world frame.
+    max_edge : int
+        Largest G_sim edge id in the plan (-1 if none).
+    """
+
+    index: int
+    plan: Plan
+    service_lines: np.ndarray
+    free: Any
+    max_edge: int
+
+
+def plan_region(task: RegionTask) -> RegionResult:
+    """Plan one region (the function the workers run)."""
+    prep = prepare(task.scenario)
+    result = plan(task.scenario, planner=task.planner, seed=task.seed, prepared=prep)
+    cg = prep.problem.crack_graph
+    lines = (np.stack([cg.nodes[[e.u for e in cg.edges]], cg.nodes[[e.v for e in cg.edges]]],
+                      axis=1) if cg.edges else np.zeros((0, 2, 2)))
+    free = prep.problem.decomposition.free
+    th = task.scenario.sweep_angle
+    if th != 0.0:
+        c, s = math.cos(th), math.sin(th)
+        lines = lines @ np.array([[c, -s], [s, c]]).T
+        free = affinity.rotate(free, th, origin=(0, 0), use_radians=True)
+    edges = [s.edge for p in result.robots for s in p.segments if s.edge is not None]
+    return RegionResult(task.index, result, lines, free, max(edges, default=-1))
+
+
+def region_seed(seed: int, index: int) -> int:
+    """The seed of region ``index`` of a plan with ``seed``.
+
+    >>> region_seed(0, 3) == region_seed(0, 3) != region_seed(0, 4)
+    True
+    """
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+
+
+def run_tasks(tasks: Sequence[RegionTask], *, jobs: int | None = None,
+              scheduler: str | None = None) -> list[RegionResult]:
+    """Plan ``tasks`` here (``jobs`` 1), on local processes or a Dask cluster, in task order."""
+    if scheduler is not None:
+        from distributed import Client
+
+        client = Client(scheduler)
+        try:
+            futures = client.map(plan_region, list(tasks), pure=False)
+            results = client.gather(futures)
+        finally:
+            client.close()
+    else:
+        n = jobs if jobs is not None else (os.cpu_count() or 1)
+        if n <= 1 or len(tasks) <= 1:
+            results = [plan_region(t) for t in tasks]
+        else:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as pool:
+                results = list(pool.map(plan_region, tasks, chunksize=1))
+    return sorted(results, key=lambda r: r.index)
+
+
+# ----------------------------------------------------------------- joining
+
+def _reversed(path: RobotPath) -> RobotPath:
+    return RobotPath(tuple(s.reversed() for s in reversed(path.segments)))
+
+
+def _renumbered(path: RobotPath, offset: int) -> RobotPath:
+    if offset == 0:
+        return path
+    return RobotPath(tuple(s if s.edge is None else dataclasses.replace(s, edge=s.edge + offset)
+                           for s in path.segments))
+
+
+def chain_paths(paths: Sequence[RobotPath], workspace: Polygon) -> RobotPath:
+    """One robot's regions in order, each forwards or backwards, joined by transits.
+
+    The directions minimise the total transit length (a dynamic programme
+    over the two directions of each path); transits are free paths in W.
+    """
+    paths = [p for p in paths if p.segments]
+    if not paths:
+        return RobotPath(())
+    ends = [((p.segments[0].xy[0], p.segments[-1].xy[-1]),
+             (p.segments[-1].xy[-1], p.segments[0].xy[0])) for p in paths]
+    cost = np.zeros(2)
+    back: list[np.ndarray] = []
+    for i in range(1, len(paths)):
+        hop = np.array([[np.linalg.norm(ends[i - 1][a][1] - ends[i][b][0]) for b in (0, 1)]
+                        for a in (0, 1)])
+        total = cost[:, None] + hop
+        back.append(np.argmin(total, axis=0))
+        cost = total.min(axis=0)
+    d = [int(np.argmin(cost))]
+    for b in reversed(back):
+        d.append(int(b[d[-1]]))
+    d.reverse()
+    segs: list[Segment] = []
+    for p, di in zip(paths, d, strict=True):
+        q = p if di == 0 else _reversed(p)
+        if segs and not np.allclose(segs[-1].xy[-1], q.segments[0].xy[0], rtol=0, atol=1e-12):
+            segs.append(Segment(Mode.TRANSIT, free_path(segs[-1].xy[-1], q.segments[0].xy[0],
+                                                        workspace)))
+        segs += q.segments
+    return RobotPath(tuple(segs))
+
+
+def true_free_area(results: Sequence[RegionResult], regions: Sequence[Region], r: float
+                   ) -> float:
+    """area(A_w) of the whole site: the regions' A_w less what neighbours' service senses."""
+    total = float(sum(res.free.area for res in results))
+    lines = np.concatenate([res.service_lines for res in results])
+    if not len(lines):
+        return total
+    borders = shapely.union_all([reg.polygon.boundary for reg in regions])
+    geoms = shapely.linestrings(lines)
+    near = shapely.STRtree(geoms).query(borders, predicate="dwithin", distance=r)
+    if not len(near):
+        return total
+    band = shapely.union_all(shapely.buffer(geoms[np.unique(near)], r, quad_segs=16))
+    frees = [res.free for res in results]
+    shapely.prepare(band)
+    return total - float(shapely.area(shapely.intersection(frees, band)).sum())
+
+
+def join_plans(scenario: Scenario, regions: Sequence[Region], results: Sequence[RegionResult],
+               *, planner: str, seed: int, timings: dict[str, float]) -> Plan:
+    """One plan of the whole site from the region plans: a group of several regions
+    is one robot's, chained in order; a group of one region keeps its robots."""
+    groups: list[list[int]] = []
+    for i, reg in enumerate(regions):
+        if i and reg.group == regions[i - 1].group:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    offsets = np.concatenate([[0], np.cumsum([res.max_edge + 1 for res in results])[:-1]])
+    paths = [[_renumbered(p, int(offsets[res.index])) for p in res.plan.robots]
+             for res in results]
+    robots: list[RobotPath] = []
+    owner: list[list[int]] = []
+    for g in groups:
+        if len(g) == 1:
+            robots += paths[g[0]]
+            owner += [[g[0]]] * len(paths[g[0]])
+        else:
+            robots.append(chain_paths([paths[i][0] for i in g], scenario.workspace))
+            owner.append(list(g))
+    if scenario.start_poses is not None:
+        from doublecover.routing.split import assign_starts
+
+        placed = assign_starts([list(p.segments) for p in robots], scenario.start_poses,
+                               scenario.workspace)
+        robots = [RobotPath(tuple(p)) for p in placed]
+    t0 = time.perf_counter()
+    free_area = true_free_area(results, regions, scenario.robot.r)
+    service_length = float(sum(res.plan.metrics["service_length_m"] for res in results))
+    timings = {**timings, "region_join": time.perf_counter() - t0}
+    info = {"regions": [
+        {"index": i, "work_s": round(reg.work, 3), "area_m2": round(reg.polygon.area, 6),
+         "bounds": [round(v, 9) for v in reg.polygon.bounds], "cracks": len(reg.cracks),
+         "robots": [j for j, o in enumerate(owner) if i in o],
+         "seed": region_seed(seed, i)}
+        for i, reg in enumerate(regions)],
+        "region_groups": groups}
+    out = Plan(planner=planner, scenario=scenario, robots=tuple(robots),
+               connection_length=float(sum(res.plan.connection_length for res in results)),
+               timings=timings, info=info, seed=seed)
+    return out.with_metrics(evaluate(out, service_length=service_length, free_area=free_area,
+                                     timings=timings))
+
+
+def region_owners(plan_: Plan) -> list[list[int]]:
+    """For each robot of a region-joined plan, the regions it works in."""
+    regs = plan_.info.get("regions", [])
+    return [[r["index"] for r in regs if j in r["robots"]] for j in range(len(plan_.robots))]
+
+
+def resolve_regions(scenario: Scenario, regions: int | str) -> int:
+    """``auto`` or a number of regions, as a number (1: plan the site whole)."""
+    if isinstance(regions, str):
+        if regions.strip().lower() == "auto":
+            return auto_regions(scenario)
+        try:
+            regions = int(regions)
+        except ValueError:
+            raise InvalidScenarioError(
+                f"--regions must be 'auto' or a whole number >= 1, got {regions!r}") from None
+    if isinstance(regions, bool) or not isinstance(regions, (int, np.integer)) or regions < 1:
+        raise InvalidScenarioError(f"the number of regions must be >= 1, got {regions!r}")
+    return int(regions)
+
+
+def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
+                 regions: int | str = "auto", jobs: int | None = None,
+                 scheduler: str | None = None,
+                 extra_timings: dict[str, float] | None = None,
+                 runner: Callable[[Sequence[RegionTask]], Iterable[RegionResult]] | None = None
+                 ) -> Plan:
+    """Plan a site in regions (module docstring), or whole when it is small.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    planner : str
+        Any registered planner; each region is planned with it.
+    seed : int
+        Region k is planned with :func:`region_seed` ``(seed, k)``.
+    regions : int or ``"auto"``
+        Number of regions K; 1 (or ``auto`` on a small site) plans the site
+        whole with :func:`doublecover.pipeline.plan`, exactly as without regions.
+    jobs : int, optional
+        Local worker processes (default: every core); ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask distributed scheduler; the plan is the same as local.
+    extra_timings : dict, optional
+        Stage times measured before the scenario existed (crack extraction).
+    runner : callable, optional
+        Replaces :func:`run_tasks` (tests).
+
+    Returns
+    -------
+    Plan
+        With the whole site's metrics; ``info["regions"]`` lists each region's
+        bounds, work, robots and seed.
+    """
+    k = resolve_regions(scenario, regions)
+    if k == 1:
+        return plan(scenario, planner=planner, seed=seed, extra_timings=extra_timings)
+    t0 = time.perf_counter()
+    cut = cut_site(scenario, k)
+    tasks = [RegionTask(i, scenario.replace(
+        workspace=reg.polygon, cracks=CrackNetwork(reg.cracks), start_poses=None,
+        team=TeamParams(n_robots=reg.robots, alpha=scenario.team.alpha),
+        name=f"{scenario.name}-region{i}"), planner, region_seed(seed, i))
+        for i, reg in enumerate(cut)]
+    t1 = time.perf_counter()
+    results = list(runner(tasks) if runner is not None
+                   else run_tasks(tasks, jobs=jobs, scheduler=scheduler))
+    t2 = time.perf_counter()
+    timings = {**dict(extra_timings or {}), "region_cut": t1 - t0, "regions": t2 - t1}
+    return join_plans(scenario, cut, results, planner=planner, seed=seed, timings=timings)
