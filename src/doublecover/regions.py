@@ -82,6 +82,8 @@ BALANCE_WINDOW = 0.05
 #: :data:`MAX_CANDIDATES`).
 CANDIDATES_PER_LEAF = 40
 MAX_CANDIDATES = 40_000
+#: Cut lines lie on whole millimetres (decimals of a metre).
+CUT_DECIMALS = 3
 
 
 def nominal_work(area: float | np.ndarray, crack_length: float | np.ndarray,
@@ -274,7 +276,12 @@ def _cut_line(ws: Polygon, cell: tuple[float, float, float, float], segs: _Segme
     """The coordinate of the best admissible cut of ``cell`` across ``axis``, or None."""
     lo, hi = cell[axis], cell[axis + 2]
     m = int(min(MAX_CANDIDATES, max(400, CANDIDATES_PER_LEAF * k)))
-    cand = lo + (hi - lo) * (np.arange(1, m) / m)
+    # Whole millimetres: A_w is snapped to a 1e-6 m grid, which then keeps
+    # the region's border exactly where it is.
+    cand = np.unique(np.round(lo + (hi - lo) * (np.arange(1, m) / m), CUT_DECIMALS))
+    cand = cand[(cand > lo) & (cand < hi)]
+    if not len(cand):
+        return None
     area_lo, area_all = _area_below(ws, cell, axis, cand)
     xs = segs.ends[:, :, axis]
     smin, smax = xs.min(axis=1), xs.max(axis=1)
