@@ -98,6 +98,8 @@ def run_all(specs: list[str], out: Path, planner_default: str, jobs: int) -> Non
 
 def fit(rows: list[dict], key: str) -> float:
     pts = [(r["area_factor"], r[key]) for r in rows if r.get(key, 0) > 0]
+    if len(pts) < len(rows):
+        return math.nan
     if len({a for a, _ in pts}) < 2:
         return math.nan
     return float(np.polyfit(np.log([a for a, _ in pts]), np.log([v for _, v in pts]), 1)[0])
@@ -108,9 +110,9 @@ def report(rows: list[dict]) -> str:
 
     lines = [machine_line(), "",
              "| planner | mode | area factor | N | regions | jobs | planning time [s] | "
-             "wall [s] | RSS main / worker / total [MiB] | path [m] | task time [s] | "
+             "wall [s] | CPU [s] | RSS main / worker / total [MiB] | path [m] | task time [s] | "
              "sensor cov. | filling cov. | conflicts |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
     for r in sorted(rows, key=lambda r: (r["planner"], r["area_factor"], r["mode"])):
         if "error" in r:
             lines.append(f"| {r['planner']} | {r['mode']} | {r['area_factor']} | "
@@ -119,18 +121,21 @@ def report(rows: list[dict]) -> str:
         lines.append(
             f"| {r['planner']} | {r['mode']} | {r['area_factor']} | {r['n_robots']} | "
             f"{r['regions']} | {r['jobs']} | {r['planning_time_s']:.1f} | {r['wall_s']:.1f} | "
+            f"{r.get('cpu_s', math.nan):.1f} | "
             f"{r['rss_main_mb']:.0f} / {r['rss_worker_mb']:.0f} / {r['rss_total_mb']:.0f} | "
             f"{r['path_m']:.1f} | {r['task_time_s']:.0f} | {r['sensor_coverage']:.4f} | "
             f"{r['filling_coverage']:.4f} | {r['conflicts']} |")
-    lines += ["", "Fitted exponents (value ~ area^b, least squares over the regions runs "
-              "with area factor <= 100):", "",
-              "| planner | planning time b | wall b | RSS total b | points |",
-              "|---|---:|---:|---:|---:|"]
+    lines += ["", "Fitted exponents (value ~ area^b, least squares over the `--regions auto` "
+              "runs with area factor <= 100; at 1x auto plans whole, so the 1x point is the "
+              "whole run):", "",
+              "| planner | planning time b | wall b | CPU b | RSS total b | points |",
+              "|---|---:|---:|---:|---:|---:|"]
     for pl in sorted({r["planner"] for r in rows}):
-        rs = [r for r in rows if r["planner"] == pl and r["mode"] == "regions"
-              and "error" not in r and r["area_factor"] <= 100]
+        rs = [r for r in rows if r["planner"] == pl and "error" not in r
+              and r["area_factor"] <= 100
+              and (r["mode"] == "regions" or (r["mode"] == "whole" and r["area_factor"] == 1))]
         lines.append(f"| {pl} | {fit(rs, 'planning_time_s'):.2f} | {fit(rs, 'wall_s'):.2f} | "
-                     f"{fit(rs, 'rss_total_mb'):.2f} | {len(rs)} |")
+                     f"{fit(rs, 'cpu_s'):.2f} | {fit(rs, 'rss_total_mb'):.2f} | {len(rs)} |")
     lines += ["", "Cost of cutting (regions against whole, same planner, N and map):", "",
               "| planner | area factor | N | regions | path whole [m] | path regions [m] | "
               "path + | time whole [s] | time regions [s] | time + |",
