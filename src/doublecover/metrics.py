@@ -92,14 +92,18 @@ def conflicts(robots: tuple[RobotPath, ...], *, modes: tuple[Mode, ...] | None =
             return [p.xy()] if p.segments else []
         return [s.xy for s in p.segments if s.mode in modes]
 
-    pieces = [parts(p) for p in robots]
-    total = 0
-    for i in range(len(robots)):
-        for j in range(i + 1, len(robots)):
-            for a in pieces[i]:
-                for b in pieces[j]:
-                    total += count_crossings(a, b)
-    return total
+    pieces = [(i, xy) for i, p in enumerate(robots) for xy in parts(p) if len(xy) >= 2]
+    if not pieces:
+        return 0
+    # Only pairs that meet can cross: an STRtree finds them, so the count
+    # costs the meeting pairs, not every pair of pieces (large region-joined
+    # plans have thousands of segments per robot).
+    lines = np.array([LineString(xy) for _, xy in pieces], dtype=object)
+    left, right = shapely.STRtree(lines).query(lines, predicate="intersects")
+    owner = np.array([i for i, _ in pieces])
+    keep = (left < right) & (owner[left] != owner[right])
+    return int(sum(count_crossings(pieces[a][1], pieces[b][1])
+                   for a, b in zip(left[keep].tolist(), right[keep].tolist(), strict=True)))
 
 
 def evaluate(plan: Plan, *, service_length: float, free_area: float,
