@@ -190,3 +190,13 @@ def test_dask_gives_the_same_plan_as_local():
         remote = plan_regions(sc, planner="lawnmower", seed=1, regions=4,
                               scheduler=cluster.scheduler_address)
     assert remote.to_json() == local.to_json()
+
+
+def test_start_poses_are_matched_to_the_joined_paths():
+    ws, cracks = _fixed_site()
+    starts = np.array([[0.1, 0.1, 0.0], [2.9, 2.9, 0.0], [1.5, 0.2, 1.0]])
+    sc = _site(ws, cracks, 3).replace(start_poses=starts)
+    p = plan_regions(sc, planner="lawnmower", regions=4, jobs=1)
+    assert_plan_ok(p)
+    firsts = np.array([r.segments[0].xy[0] for r in p.robots])
+    assert np.allclose(firsts, starts[:, :2])
