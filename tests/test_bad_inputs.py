@@ -213,7 +213,7 @@ def test_huge_scale_is_refused(tmp_path: Path, capsys) -> None:
 
 def test_too_long_cracks_are_refused(tmp_path: Path, capsys) -> None:
     path = write_json(tmp_path / "sc.json", {"workspace": [200, 200],
-                                             "cracks": [[[1, 1], [199, 199]] * 10]})
+                                             "cracks": [[[1, 1], [199, 199]] * 100]})
     plan_fails(path, tmp_path, capsys, "filling radii", "limit")
 
 
