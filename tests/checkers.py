@@ -14,9 +14,10 @@ not, whatever its lanes look like.
 Reasons, by number:
 
 1. team: one path per robot of the scenario's team;
-2. sensor coverage, recomputed from the trajectories: area(W intersect the
-   union of every segment dilated by r) / area(W) >= ``min_coverage``, and
-   ``metrics["sensor_coverage"]`` agrees with it;
+2. sensor coverage, recomputed from the trajectories: area(S intersect the
+   union of every segment dilated by r) / area(S) >= ``min_coverage``, and
+   ``metrics["sensor_coverage"]`` agrees with it (S = W minus the
+   obstacles; S = W on a site without obstacles);
 3. every crack edge of G_c serviced exactly once: each point of every crack
    interval b(e) lies on exactly one service segment's crack interval, every
    service segment services a crack, and, when the planner works on the
@@ -24,7 +25,9 @@ Reasons, by number:
    edges, each once;
 4. filling coverage 1.0;
 5. continuity: consecutive segments of a robot join end to start;
-6. every path point inside W (1e-6 m tolerance);
+6. every path segment inside W and, on a site with obstacles, outside every
+   inflated obstacle: inside the centre space F (1e-6 m tolerance, exact
+   shapely checks of whole segments);
 7. lower bounds: path length and task time at least the metrics' bounds,
    which are the bounds of DESIGN stage 12 for the plan's inputs;
 8. the metrics' totals are those of the trajectories;
@@ -136,11 +139,12 @@ def _check_coverage(plan: Plan, min_coverage: float) -> list[str]:
     if not segs:
         return ["no trajectory at all"]
     reach = shapely.union_all(shapely.buffer(_lines(segs), sc.robot.r, quad_segs=16))
-    ws: Polygon = sc.workspace
+    ws = sc.sensing_region
     got = float(reach.intersection(ws).area / ws.area)
     out = []
     if got < min_coverage:
-        out.append(f"the trajectories sense {got:.4%} of W, below {min_coverage:.2%}")
+        what = "S (W minus the obstacles)" if sc.obstacles else "W"
+        out.append(f"the trajectories sense {got:.4%} of {what}, below {min_coverage:.2%}")
     reported = plan.metrics.get("sensor_coverage")
     # Buffers are polygons: per-segment and per-path unions differ slightly.
     if reported is None or abs(float(reported) - got) > 1e-3:
@@ -268,7 +272,7 @@ def _check_continuity(plan: Plan) -> list[str]:
 
 
 def _check_inside(plan: Plan) -> list[str]:
-    ws = plan.scenario.workspace
+    ws: Polygon = plan.scenario.centre_space
     segs = _segments(plan)
     if not segs:
         return []
@@ -282,7 +286,20 @@ def _check_inside(plan: Plan) -> list[str]:
             out.append(f"robot {i} segment {k} ({s.mode.value}) leaves W"
                        + (f" by {d:.2e} m at {_xy(worst)}" if d > INSIDE_TOL else
                           " between its points"))
+    out += _check_obstacles(plan)
     return [f"{len(out)} segments outside W: {_some(out)}"] if out else []
+
+
+def _check_obstacles(plan: Plan) -> list[str]:
+    """No segment enters an inflated obstacle (its interior, shrunk by the tolerance)."""
+    sc = plan.scenario
+    if not sc.obstacles:
+        return []
+    core = sc.inflated_obstacles.buffer(-INSIDE_TOL)
+    segs = _segments(plan)
+    hit = shapely.intersects(core, _lines([s.xy for _, _, s in segs]))
+    return [f"robot {i} segment {k} ({s.mode.value}) enters an inflated obstacle"
+            for (i, k, s), bad in zip(segs, hit, strict=True) if bad]
 
 
 def _check_bounds(plan: Plan) -> list[str]:

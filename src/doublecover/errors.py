@@ -22,3 +22,7 @@ class InfeasiblePlanError(DoubleCoverError):
 
 class SolverError(DoubleCoverError):
     """A numerical solver (MPC, matching) failed in a way that cannot be recovered."""
+
+
+class ObstacleWarning(UserWarning):
+    """Input that was planned after a repair: a crack clipped where it meets an obstacle."""

@@ -48,11 +48,12 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import Polygon
 
 from doublecover.cracks.graph import CrackGraph
 from doublecover.decomposition import Decomposition
 from doublecover.errors import InfeasiblePlanError
+from doublecover.freespace import FreeSpace
 
 CELL, CRACK, LINK, TRANSIT = "cell", "crack", "link", "transit"
 
@@ -87,31 +88,14 @@ def free_path(p: np.ndarray, q: np.ndarray, workspace: Polygon) -> np.ndarray:
 
     A straight line when it stays in the workspace (always, for a convex
     one); otherwise the shortest path in the visibility graph of the
-    workspace's vertices.
+    workspace's vertices, built once per workspace
+    (:class:`doublecover.freespace.FreeSpace`).
 
     >>> from shapely.geometry import box
     >>> free_path(np.array([0.0, 0.0]), np.array([1.0, 1.0]), box(0, 0, 2, 2)).tolist()
     [[0.0, 0.0], [1.0, 1.0]]
     """
-    p = np.asarray(p, dtype=float)
-    q = np.asarray(q, dtype=float)
-    grown = workspace.buffer(1e-9)
-    if np.allclose(p, q) or grown.covers(LineString([p, q])):
-        return np.vstack([p, q])
-    rings = [np.asarray(workspace.exterior.coords)[:-1]] + [
-        np.asarray(r.coords)[:-1] for r in workspace.interiors]
-    pts = np.vstack([p, q, *rings])
-    g = nx.Graph()
-    for i in range(len(pts)):
-        for j in range(i + 1, len(pts)):
-            if grown.covers(LineString([pts[i], pts[j]])):
-                g.add_edge(i, j, weight=float(np.linalg.norm(pts[i] - pts[j])))
-    try:
-        idx = nx.shortest_path(g, 0, 1, weight="weight")
-    except (nx.NetworkXNoPath, nx.NodeNotFound):
-        raise InfeasiblePlanError(
-            f"no free path from ({p[0]:.3f}, {p[1]:.3f}) to ({q[0]:.3f}, {q[1]:.3f})") from None
-    return pts[idx]
+    return FreeSpace.of(workspace).path(np.asarray(p, dtype=float), np.asarray(q, dtype=float))
 
 
 def polyline_length(xy: np.ndarray) -> float:
@@ -302,12 +286,18 @@ def _match_odd_vertices(sim: nx.MultiGraph, workspace: Polygon,
         matching = euclidean_matching(pts)
         pairs = [(odd[i], odd[j]) for i, j in matching]
     else:
+        # Free-path (not Euclidean) distances: around holes and reflex corners.
+        space = FreeSpace.of(workspace)
+        dist = space.distances(np.array([pos[n] for n in odd]))
         k = nx.Graph()
         for i, u in enumerate(odd):
-            for v in odd[i + 1:]:
-                paths[(u, v)] = free_path(pos[u], pos[v], workspace)
-                k.add_edge(u, v, weight=polyline_length(paths[(u, v)]))
+            for j in range(i + 1, len(odd)):
+                if np.isfinite(dist[i, j]):
+                    k.add_edge(u, odd[j], weight=float(dist[i, j]))
         pairs = list(nx.min_weight_matching(k, weight="weight"))
+        for pr in pairs:
+            lo, hi = min(pr), max(pr)
+            paths[(lo, hi)] = space.path(pos[lo], pos[hi])
     out = []
     for u, v in sorted(tuple(sorted(p)) for p in pairs):
         geom = paths.get((u, v))

@@ -34,7 +34,11 @@ def lower_bounds(*, service_length: float, free_area: float, n_robots: int, r: f
 
 
 def sensor_coverage(robots: tuple[RobotPath, ...], workspace, r: float) -> float:
-    """Area of W covered by the robots' r-footprints, over area(W)."""
+    """Area of W covered by the robots' r-footprints, over area(W).
+
+    On a site with obstacles pass S (W minus the obstacles,
+    :attr:`Scenario.sensing_region`): the free space is what must be sensed.
+    """
     lines = [LineString(p.xy()) for p in robots if p.segments]
     if not lines:
         return 0.0
@@ -136,7 +140,7 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
         "seed": plan.seed,
         "total_path_length_m": total,
         "task_time_s": task,
-        "sensor_coverage": sensor_coverage(plan.robots, sc.workspace, robot.r),
+        "sensor_coverage": sensor_coverage(plan.robots, sc.sensing_region, robot.r),
         "filling_coverage": filling_coverage(plan.robots, sc.cracks.geometry(), robot.a),
         "conflicts": conflicts(plan.robots),
         "conflicts_exploration": conflicts(plan.robots, modes=(Mode.EXPLORE,)),

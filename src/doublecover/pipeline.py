@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from shapely import affinity
+from shapely.geometry import MultiPolygon, Polygon
 
 from doublecover.cracks.graph import build_crack_graph
 from doublecover.decomposition import decompose
@@ -43,9 +44,24 @@ def to_planning_frame(scenario: Scenario) -> Scenario:
         sp[:, :2] = sp[:, :2] @ R.T
         sp[:, 2] -= th
         poses = sp
+    def turn(g: Polygon) -> Polygon:
+        return affinity.rotate(g, -th, origin=(0, 0), use_radians=True)
+
     return scenario.replace(
-        workspace=affinity.rotate(scenario.workspace, -th, origin=(0, 0), use_radians=True),
-        cracks=scenario.cracks.transformed(R), start_poses=poses, sweep_angle=0.0)
+        workspace=turn(scenario.workspace), cracks=scenario.cracks.transformed(R),
+        start_poses=poses, sweep_angle=0.0, obstacles=tuple(turn(o) for o in scenario.obstacles))
+
+
+def centre_frame(frame: Scenario) -> tuple[Scenario, Polygon | MultiPolygon | None]:
+    """A planning-frame scenario whose workspace is the centre space F, and S.
+
+    On a site with obstacles every stage plans inside F (W minus the
+    inflated obstacles, a polygon with holes) and senses S (W minus the
+    obstacles); without obstacles the scenario is returned as it is, with None.
+    """
+    if not frame.obstacles:
+        return frame, None
+    return frame.replace(workspace=frame.centre_space, obstacles=()), frame.sensing_region
 
 
 def _rotate_paths(robots: tuple[RobotPath, ...], angle: float) -> tuple[RobotPath, ...]:
@@ -77,7 +93,7 @@ def prepare(scenario: Scenario, *, paper_conditions: bool = False) -> Prepared:
     r sqrt(2) apart, and the baselines' tours realised as traversed
     (:class:`doublecover.routing.Conditions`).
     """
-    frame = to_planning_frame(scenario)
+    frame, sensing = centre_frame(to_planning_frame(scenario))
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     crack_graph = build_crack_graph(frame.cracks, a=frame.robot.a, kappa_max=frame.robot.kappa_max)
@@ -85,16 +101,18 @@ def prepare(scenario: Scenario, *, paper_conditions: bool = False) -> Prepared:
     service_lines = [crack_graph.nodes[[e.u, e.v]] for e in crack_graph.edges]
     if paper_conditions:
         decomposition = decompose(frame.workspace, service_lines, r=frame.robot.r,
-                                  h_max=PAPER_H_FRACTION * frame.robot.r, layout="cell")
+                                  h_max=PAPER_H_FRACTION * frame.robot.r, layout="cell",
+                                  sensing=sensing)
     else:
-        decomposition = decompose(frame.workspace, service_lines, r=frame.robot.r)
+        decomposition = decompose(frame.workspace, service_lines, r=frame.robot.r,
+                                  sensing=sensing)
     t2 = time.perf_counter()
     graphs = build_global_graphs(decomposition, crack_graph, workspace=frame.workspace,
                                  r=frame.robot.r)
     t3 = time.perf_counter()
     timings.update(crack_graph=t1 - t0, decomposition=t2 - t1, graphs=t3 - t2)
     problem = PlanningProblem(frame, crack_graph, decomposition, graphs,
-                              conditions=Conditions(paper=paper_conditions))
+                              conditions=Conditions(paper=paper_conditions), sensing=sensing)
     return Prepared(problem, timings)
 
 
@@ -207,5 +225,6 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
                connection_length=result.connection_length, timings=timings,
                info=result.info, seed=seed)
     metrics = evaluate(out, service_length=problem.crack_graph.service_length,
-                       free_area=float(problem.decomposition.free.area), timings=timings)
+                       free_area=float(problem.decomposition.to_sense.area),
+                       timings=timings)
     return out.with_metrics(metrics)

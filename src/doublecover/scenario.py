@@ -21,9 +21,16 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiLineString, Polygon, box
+from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, box
 
 from doublecover.errors import InvalidScenarioError
+from doublecover.sites import (
+    check_obstacles,
+    clip_cracks,
+    crack_clip_zone,
+    default_clearance,
+    site_geometry,
+)
 
 #: The paper's workspace (indoor test site), metres.
 PAPER_WORKSPACE = (4.7, 4.5)
@@ -86,6 +93,11 @@ class RobotParams:
         default 2 rad/s is 1.5x the wheel speed needed for ``v_e``.
     kappa_max : float
         Largest crack curvature the tool can follow [1/m].
+    clearance : float or None
+        Distance the robot centre keeps from obstacles [m]; None (the
+        default) takes half the body size D plus 2 cm
+        (:func:`doublecover.sites.default_clearance`), read through
+        :attr:`centre_clearance`.  Walls of the site are not inflated.
     """
 
     r: float = 0.236
@@ -98,10 +110,13 @@ class RobotParams:
     wheel_base: float = 0.21
     max_wheel_speed: float = 2.0
     kappa_max: float = 8.0
+    clearance: float | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name == "clearance" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise InvalidScenarioError(f"robot.{f.name} must be a number, got {value!r}")
             if not math.isfinite(value):
@@ -113,9 +128,17 @@ class RobotParams:
                     f"robot.{name} must be positive, got {getattr(self, name)}")
         if self.D < 0:
             raise InvalidScenarioError(f"robot.D must be non-negative, got {self.D}")
+        if self.clearance is not None and self.clearance < 0:
+            raise InvalidScenarioError(
+                f"robot.clearance must be non-negative, got {self.clearance}")
         if self.a >= self.r:
             raise InvalidScenarioError(
                 f"filling radius a = {self.a} m must be smaller than sensing radius r = {self.r} m")
+
+    @property
+    def centre_clearance(self) -> float:
+        """The clearance in use [m]: :attr:`clearance`, or the default from D."""
+        return default_clearance(self.D) if self.clearance is None else float(self.clearance)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RobotParams:
@@ -243,6 +266,13 @@ class Scenario:
         with lanes parallel to y.
     name : str
         A label used in reports.
+    obstacles : tuple of shapely.Polygon
+        Obstacles and no-go zones inside W [m] (may overlap each other and
+        W's boundary: they are merged and clipped to W).  The robot centre
+        keeps ``robot.centre_clearance`` from them; what must be sensed is
+        W minus the obstacles (:mod:`doublecover.sites`).  Cracks are
+        clipped where they come within that clearance (with an
+        :class:`~doublecover.errors.ObstacleWarning`).
     """
 
     workspace: Polygon
@@ -252,6 +282,7 @@ class Scenario:
     start_poses: np.ndarray | None = None
     sweep_angle: float = 0.0
     name: str = "scenario"
+    obstacles: tuple[Polygon, ...] = ()
 
     def __post_init__(self) -> None:
         ws = self.workspace
@@ -271,6 +302,7 @@ class Scenario:
             if not inside.all():
                 raise InvalidScenarioError(
                     f"crack {i} leaves the workspace at {_fmt_xy(pl[~inside][0])}")
+        self._set_site()
         check_crack_length(self.cracks, self.robot)
         if self.start_poses is not None:
             sp = np.asarray(self.start_poses, dtype=float)
@@ -283,9 +315,47 @@ class Scenario:
                 k = int(np.argmin(inside))
                 raise InvalidScenarioError(
                     f"start pose {k} at {_fmt_xy(sp[k, :2])} is outside the workspace")
+            if self.obstacles:
+                free = self.centre_space.buffer(tol)
+                inside = shapely.contains_xy(free, sp[:, 0], sp[:, 1])
+                if not inside.all():
+                    k = int(np.argmin(inside))
+                    raise InvalidScenarioError(
+                        f"start pose {k} at {_fmt_xy(sp[k, :2])} is inside an obstacle or "
+                        f"within the robot's clearance ({self.robot.centre_clearance:.3f} m)")
             object.__setattr__(self, "start_poses", sp)
         if not math.isfinite(self.sweep_angle):
             raise InvalidScenarioError("sweep_angle must be finite")
+
+    def _set_site(self) -> None:
+        """Merge and inflate the obstacles, clip the cracks (:mod:`doublecover.sites`)."""
+        obstacles = tuple(self.obstacles)
+        object.__setattr__(self, "obstacles", obstacles)
+        merged = check_obstacles(self.workspace, obstacles)
+        c = self.robot.centre_clearance
+        site = site_geometry(self.workspace, merged, clearance=c, r=self.robot.r)
+        object.__setattr__(self, "_site", site)
+        if obstacles:
+            zone = crack_clip_zone(merged, c, self.robot.a)
+            kept = clip_cracks(self.cracks.polylines, obstacles, zone, site.centre_space,
+                               clearance=c)
+            if kept is not self.cracks.polylines:
+                object.__setattr__(self, "cracks", CrackNetwork(kept))
+
+    @property
+    def sensing_region(self) -> Polygon | MultiPolygon:
+        """S = W minus the obstacles: what must be sensed (W without obstacles)."""
+        return self._site.sensing  # type: ignore[attr-defined,no-any-return]
+
+    @property
+    def centre_space(self) -> Polygon:
+        """F = W minus the inflated obstacles: where the robot centre may be."""
+        return self._site.centre_space  # type: ignore[attr-defined,no-any-return]
+
+    @property
+    def inflated_obstacles(self) -> Polygon | MultiPolygon:
+        """The merged obstacles inflated by the clearance (empty without obstacles)."""
+        return self._site.inflated  # type: ignore[attr-defined,no-any-return]
 
     @staticmethod
     def rectangle(length: float, width: float) -> Polygon:
@@ -308,6 +378,8 @@ class Scenario:
             "team": dataclasses.asdict(self.team),
             "start_poses": None if self.start_poses is None else self.start_poses.tolist(),
             "sweep_angle": self.sweep_angle,
+            "obstacles": [[list(map(float, c)) for c in ob.exterior.coords]
+                          for ob in self.obstacles],
         }
 
     @classmethod
@@ -315,9 +387,11 @@ class Scenario:
         """Inverse of :meth:`to_dict`; also the schema of YAML/JSON scenario files.
 
         ``workspace`` is either ``[l, w]`` (a rectangle) or a list of
-        ``[x, y]`` vertices; ``cracks`` is a list of polylines.
+        ``[x, y]`` vertices; ``cracks`` is a list of polylines; the optional
+        ``obstacles`` a list of polygons, each a list of ``[x, y]`` vertices.
         """
-        allowed = {"name", "workspace", "cracks", "robot", "team", "start_poses", "sweep_angle"}
+        allowed = {"name", "workspace", "cracks", "robot", "team", "start_poses", "sweep_angle",
+                   "obstacles"}
         unknown = set(data) - allowed
         if unknown:
             raise InvalidScenarioError(f"unknown scenario key(s): {', '.join(sorted(unknown))}")
@@ -334,6 +408,7 @@ class Scenario:
             start_poses=_start_poses_from(data.get("start_poses")),
             sweep_angle=_number(data.get("sweep_angle", 0.0), "sweep_angle [rad]"),
             name=str(data.get("name", "scenario")),
+            obstacles=_obstacles_from(data.get("obstacles")),
         )
 
 
@@ -414,6 +489,21 @@ def _cracks_from(value: Any) -> CrackNetwork:
         raise InvalidScenarioError(
             f"'cracks' must be a list of polylines [[x, y], ...], got {type(value).__name__}")
     return CrackNetwork(tuple(_points(p, f"crack {i}", 2) for i, p in enumerate(value)))
+
+
+def _obstacles_from(value: Any) -> tuple[Polygon, ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, (list, tuple)):
+        raise InvalidScenarioError(
+            f"'obstacles' must be a list of polygons [[x, y], ...], got {type(value).__name__}")
+    out = []
+    for i, ring in enumerate(value):
+        xy = _points(ring, f"obstacle {i} (a list of [x, y] vertices)", 2)
+        if len(xy) < 3:
+            raise InvalidScenarioError(f"obstacle {i} needs 3 or more vertices, got {len(xy)}")
+        out.append(Polygon(xy))
+    return tuple(out)
 
 
 def _start_poses_from(value: Any) -> np.ndarray | None:

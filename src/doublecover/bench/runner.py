@@ -263,7 +263,7 @@ def _plan(scenario: Scenario, prepared: Any, planner: str, seed: int,
                connection_length=result.connection_length, timings=timings,
                info=result.info, seed=seed)
     return out.with_metrics(evaluate(out, service_length=problem.crack_graph.service_length,
-                                     free_area=float(problem.decomposition.free.area),
+                                     free_area=float(problem.decomposition.to_sense.area),
                                      timings=timings))
 
 

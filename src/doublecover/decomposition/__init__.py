@@ -21,7 +21,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from shapely.geometry import Polygon
+from shapely.geometry import MultiPolygon, Polygon
 
 from doublecover.decomposition.cells import boustrophedon_cells, reeb_vertices
 from doublecover.decomposition.lanes import (
@@ -83,6 +83,7 @@ def decompose(
     h_max: float | None = None,
     layout: str = SITE,
     share_lanes: bool = True,
+    sensing: Polygon | MultiPolygon | None = None,
 ) -> Decomposition:
     """Regions A_c, A_w, boustrophedon cells of A_w, their lanes and the Reeb graph.
 
@@ -107,6 +108,12 @@ def decompose(
         coverage of A_w, so that a cell may rely on a neighbour's lane.
         False keeps the classic per-cell lanes.  (The site layout always
         shares.)
+    sensing : shapely.Polygon, optional
+        What must be sensed when it is more than ``workspace``: on a site
+        with obstacles, ``workspace`` is the centre space F (W minus the
+        inflated obstacles) and ``sensing`` is S (W minus the obstacles).
+        Cells and lanes stay in F; lanes sense S minus A_c
+        (:attr:`Decomposition.target`).
 
     Returns
     -------
@@ -138,20 +145,26 @@ def decompose(
         raise InvalidScenarioError(f"lane layout must be 'site' or 'cell', got {layout!r}")
     sensed = sensed_region(workspace, lines, r)
     free = free_region(workspace, sensed)
+    target = None
+    if sensing is not None and not sensing.equals(workspace):
+        target = free_region(sensing, sensed_region(sensing, lines, r))
     spacing = 2.0 * h_max if layout == SITE else math.nan
     if free.is_empty:
-        return Decomposition(sensed, free, (), np.zeros((0, 2)), float(r), layout, spacing)
+        return Decomposition(sensed, free, (), np.zeros((0, 2)), float(r), layout, spacing,
+                             target)
+    to_sense = free if target is None else target
     raw = boustrophedon_cells(free)
     eps = 1e-9 * max(1.0, float(np.abs(free.bounds).max()))
     reeb_pos, ends = reeb_vertices(raw, eps)
     polys = [poly for poly, _, _ in raw]
     if layout == SITE:
-        lane_sets, spacing, _ = site_lanes(polys, free, r=r, h_max=h_max)
+        lane_sets, spacing, _ = site_lanes(polys, to_sense, r=r, h_max=h_max,
+                                           beyond_cells=target is not None)
     else:
         lane_sets = [clip_lanes(workspace, cell_lanes(p, r=r, h_max=h_max)) for p in polys]
         if share_lanes:
-            lane_sets = prune_shared(lane_sets, free, r=r)
+            lane_sets = prune_shared(lane_sets, to_sense, r=r)
     cells = tuple(Cell(id=n, polygon=poly, left=lk, right=rk,
                        lanes=clip_lanes(workspace, lane_sets[n]))
                   for n, (poly, (lk, rk)) in enumerate(zip(polys, ends, strict=True)))
-    return Decomposition(sensed, free, cells, reeb_pos, float(r), layout, spacing)
+    return Decomposition(sensed, free, cells, reeb_pos, float(r), layout, spacing, target)

@@ -363,6 +363,59 @@ def _cover(cells: Sequence[Polygon], lane_sets: list[list[np.ndarray]], r: float
     return lane_sets
 
 
+def reach_lanes(region: Polygon, part: shapely.Geometry, *, r: float, h: float
+                ) -> list[np.ndarray]:
+    """Lanes in ``region`` sensing ``part``, a piece of what must be sensed outside it.
+
+    The clearance ring around an inflated obstacle must be sensed, but no
+    lane may enter it: each band of ``part`` (at most ``2 h`` wide) gets a
+    lane at the abscissa of the point of ``region`` nearest to it, on the
+    region's slice there, trimmed to what the band needs.  When the ring is
+    narrower than r this senses it.
+    """
+    r_in = R_CHECK * r * math.cos(math.pi / (4 * QUAD_SEGS))
+    out: list[np.ndarray] = []
+    rx0, ry0, rx1, ry1 = region.bounds
+    eps = 1e-9 * max(1.0, abs(rx0), abs(rx1))
+    for piece in shapely.get_parts(part):
+        if piece.area <= 0.0:
+            continue
+        px0, py0, px1, py1 = piece.bounds
+        n = max(1, math.ceil((px1 - px0) / (2.0 * h) - 1e-12))
+        edges = np.linspace(px0, px1, n + 1)
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            band = shapely.clip_by_rect(piece, float(a), py0 - 1.0, float(b), py1 + 1.0)
+            if band.is_empty or band.area <= 0.0:
+                continue
+            q = np.asarray(shapely.shortest_line(region, band).coords[0])
+            x = min(max(float(q[0]), rx0 + eps), rx1 - eps)
+            cut = shapely.intersection(region, LineString([(x, ry0 - 1.0), (x, ry1 + 1.0)]))
+            spans = [(g.bounds[1], g.bounds[3]) for g in shapely.get_parts(cut)
+                     if not g.is_empty]
+            if not spans:
+                continue
+            lo, hi = min(spans, key=lambda sp: max(sp[0] - q[1], q[1] - sp[1], 0.0))
+            out.append(_trimmed(np.array([[x, lo], [x, hi]]), band, r_in))
+    return out
+
+
+def _reach_outside(cells: Sequence[Polygon], lane_sets: list[list[np.ndarray]],
+                   free: shapely.Geometry, r: float, h: float) -> list[list[np.ndarray]]:
+    """Lanes for what must be sensed outside every cell (obstacles' clearance rings)."""
+    geoms = [footprint(ln, R_CHECK * r) for lanes in lane_sets for ln in lanes]
+    rest = free.difference(shapely.union_all(geoms)) if geoms else free
+    if rest.area <= 1e-9 * free.area:
+        return lane_sets
+    tree = shapely.STRtree(list(cells))
+    out = [list(ls) for ls in lane_sets]
+    for piece in shapely.get_parts(rest):
+        if not isinstance(piece, Polygon) or piece.area <= 1e-12 * free.area:
+            continue
+        k = int(tree.nearest(piece))
+        out[k] += reach_lanes(cells[k], piece, r=r, h=h)
+    return out
+
+
 def _sorted(lanes: Sequence[np.ndarray]) -> Lanes:
     return tuple(sorted(lanes, key=lambda ln: (float(ln[0, 0]), float(ln[0, 1]))))
 
@@ -389,8 +442,8 @@ def _layout_score(lane_sets: Sequence[Lanes]) -> float:
 
 
 def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: float,
-               h_max: float | None = None, n_offsets: int = N_OFFSETS
-               ) -> tuple[list[Lanes], float, float]:
+               h_max: float | None = None, n_offsets: int = N_OFFSETS,
+               beyond_cells: bool = False) -> tuple[list[Lanes], float, float]:
     """Lanes of every cell from one family of lines over the site, its spacing and first line.
 
     Parameters
@@ -408,6 +461,10 @@ def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: flo
         the site's width split evenly is tried too, and each family pruned
         longest first and shortest first.  The layout with the least lane
         length plus moves of the lanes' ordered open path is kept.
+    beyond_cells : bool
+        ``free`` reaches outside the cells (the clearance rings of
+        obstacles, which must be sensed but not entered): lanes are added
+        for it (:func:`reach_lanes`).
 
     Returns
     -------
@@ -442,7 +499,10 @@ def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: flo
     for spacing, first in families:
         h = 0.5 * spacing
         lines = first + spacing * np.arange(-1, math.ceil((xmax - first) / spacing) + 2)
-        sets = [_sorted(ls) for ls in _cover(cells, _candidates(cells, lines, r, h), r, h, h_max)]
+        covered = _cover(cells, _candidates(cells, lines, r, h), r, h, h_max)
+        if beyond_cells:
+            covered = _reach_outside(cells, covered, free, r, h)
+        sets = [_sorted(ls) for ls in covered]
         for longest in (True, False):
             pruned = [_sorted(ls) for ls in
                       prune_shared(sets, free, r=r, trim=TRIM, longest_first=longest)]

@@ -72,6 +72,10 @@ class Decomposition:
     lane_spacing : float
         Distance between neighbouring lanes of the site layout [m] (NaN for
         the per-cell layout, whose spacing varies by cell).
+    target : Polygon or MultiPolygon or None
+        What the lanes must sense when it is more than A_w: on a site with
+        obstacles, S minus A_c (S = W minus the uninflated obstacles), while
+        the cells tile the centre space's A_w.  None: A_w itself.
     """
 
     sensed: Polygon | MultiPolygon
@@ -81,6 +85,12 @@ class Decomposition:
     r: float = field(default=math.nan)
     layout: str = SITE
     lane_spacing: float = field(default=math.nan)
+    target: Polygon | MultiPolygon | None = None
+
+    @property
+    def to_sense(self) -> Polygon | MultiPolygon:
+        """What the lanes sense: :attr:`target`, or A_w."""
+        return self.free if self.target is None else self.target
 
     @property
     def n_reeb_vertices(self) -> int:

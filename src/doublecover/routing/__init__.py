@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from shapely.geometry import Polygon
+from shapely.geometry import MultiPolygon, Polygon
 
 from doublecover.cracks.graph import CrackGraph
 from doublecover.decomposition import Decomposition
@@ -65,6 +65,11 @@ class PlanningProblem:
     cache : dict
         Memo shared by the planners' realisations of this problem (edge
         variants); derived data only, never an input.
+    sensing : Polygon or MultiPolygon or None
+        On a site with obstacles, S = W minus the obstacles (what must be
+        sensed), while ``scenario.workspace`` is the centre space F the
+        robot centre stays in (:func:`doublecover.pipeline.centre_frame`).
+        None: the workspace itself.
     """
 
     scenario: Scenario
@@ -73,10 +78,16 @@ class PlanningProblem:
     graphs: GlobalGraphs
     conditions: Conditions = field(default_factory=Conditions)
     cache: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
+    sensing: Polygon | MultiPolygon | None = None
 
     @property
     def workspace(self) -> Polygon:
         return self.scenario.workspace
+
+    @property
+    def to_sense(self) -> Polygon | MultiPolygon:
+        """What must be sensed: :attr:`sensing`, or the workspace."""
+        return self.scenario.workspace if self.sensing is None else self.sensing
 
     def start_positions(self) -> np.ndarray | None:
         sp = self.scenario.start_poses

@@ -53,6 +53,7 @@ from shapely.geometry import LineString, MultiPolygon, Polygon, box
 
 from doublecover.cracks.graph import CrackGraph, build_crack_graph
 from doublecover.decomposition import GRID, Decomposition, decompose
+from doublecover.decomposition.regions import polygonal_part
 from doublecover.graphs import CELL, CRACK, GlobalGraphs, build_global_graphs, free_path
 from doublecover.routing import PlanningProblem, RoutingResult
 from doublecover.routing.realise import realise_tour
@@ -212,10 +213,13 @@ def clip_cracks(polylines: Sequence[np.ndarray], region: Polygon) -> list[np.nda
 
 
 def region_problem(polygon: Polygon, polylines: Sequence[np.ndarray], *,
-                   robot: RobotParams, paper_conditions: bool = False) -> Region:
+                   robot: RobotParams, paper_conditions: bool = False,
+                   sensing: Polygon | MultiPolygon | None = None) -> Region:
     """Stages 2-6 of :func:`doublecover.pipeline.prepare` on one region alone.
 
     ``paper_conditions``: the paper's per-cell lanes, r sqrt(2) apart.
+    ``sensing``: what the region must sense when it is more than the region
+    (on a site with obstacles, the clearance rings beside it).
     """
     from doublecover.pipeline import PAPER_H_FRACTION
     from doublecover.scenario import CrackNetwork
@@ -224,8 +228,9 @@ def region_problem(polygon: Polygon, polylines: Sequence[np.ndarray], *,
     cg = (build_crack_graph(CrackNetwork(tuple(pieces)), a=robot.a, kappa_max=robot.kappa_max)
           if pieces else _empty_crack_graph())
     lines = [cg.nodes[[e.u, e.v]] for e in cg.edges]
-    dec = (decompose(polygon, lines, r=robot.r, h_max=PAPER_H_FRACTION * robot.r, layout="cell")
-           if paper_conditions else decompose(polygon, lines, r=robot.r))
+    dec = (decompose(polygon, lines, r=robot.r, h_max=PAPER_H_FRACTION * robot.r, layout="cell",
+                     sensing=sensing)
+           if paper_conditions else decompose(polygon, lines, r=robot.r, sensing=sensing))
     graphs = build_global_graphs(dec, cg, workspace=polygon, r=robot.r)
     return Region(polygon, cg, dec, graphs)
 
@@ -244,6 +249,23 @@ def _region_path(region: Region, *, robot: RobotParams, alpha: float, paper: boo
     split = split_chain(chain, n_robots=1, robot=robot, alpha=alpha, polish=not paper,
                         workspace=region.polygon)
     return list(split.robots[0].segments), split.connection_length
+
+
+def _region_sensing(problem: PlanningProblem, part: Polygon) -> Polygon | MultiPolygon | None:
+    """What a piece of a strip must sense on a site with obstacles: itself and its rings.
+
+    The clearance rings of the obstacles beside the piece (S within the
+    inflation width of it, inside the piece's x-range) are sensed by its SCC.
+    """
+    if problem.sensing is None:
+        return None
+    from doublecover.sites import inflation_width
+
+    x0, _, x1, _ = part.bounds
+    width = inflation_width(problem.scenario.robot.centre_clearance)
+    near = part.buffer(width * 1.01 + 1e-6)
+    got = vertical_strip(problem.sensing, x0, x1).intersection(near).union(part)
+    return polygonal_part(got)
 
 
 def plan_smscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingResult:
@@ -274,7 +296,8 @@ def plan_smscc(problem: PlanningProblem, rng: np.random.Generator) -> RoutingRes
         for part in parts:
             paper = problem.conditions.paper
             region = region_problem(part, sc.cracks.polylines, robot=sc.robot,
-                                    paper_conditions=paper)
+                                    paper_conditions=paper,
+                                    sensing=_region_sensing(problem, part))
             if region.graphs.sim.number_of_edges() == 0:
                 continue
             piece, c = _region_path(region, robot=sc.robot, alpha=sc.team.alpha, paper=paper)

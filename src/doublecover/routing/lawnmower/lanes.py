@@ -15,6 +15,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 
 from doublecover.decomposition import H_MAX_FRACTION, MAX_BISECT, QUAD_SEGS, R_MARGIN
+from doublecover.decomposition.lanes import R_CHECK, reach_lanes
 from doublecover.trajectory import Segment
 
 __all__ = ["service_footprints", "strip_lanes"]
@@ -115,7 +116,8 @@ def service_footprints(service: Sequence[np.ndarray], r: float) -> tuple[np.ndar
 
 def strip_lanes(strip: Polygon | MultiPolygon, sensed: shapely.Geometry,
                 reach: shapely.Geometry, *, r: float, workspace: Polygon,
-                h_max: float | None = None) -> list[np.ndarray]:
+                h_max: float | None = None, sensing: shapely.Geometry | None = None
+                ) -> list[np.ndarray]:
     """Boustrophedon lane pieces that, with the robot's service, sense the whole strip.
 
     Parameters
@@ -134,6 +136,11 @@ def strip_lanes(strip: Polygon | MultiPolygon, sensed: shapely.Geometry,
         W; lanes stay inside it.
     h_max : float, optional
         Largest lane half-spacing [m], default ``0.95 r``.
+    sensing : shapely geometry, optional
+        The strip of S on a site with obstacles (W minus the obstacles;
+        ``strip`` and ``workspace`` are then parts of the centre space):
+        what the lanes in W leave of it, the obstacles' clearance rings,
+        gets lanes beside it (:func:`~doublecover.decomposition.lanes.reach_lanes`).
 
     Returns
     -------
@@ -172,6 +179,12 @@ def strip_lanes(strip: Polygon | MultiPolygon, sensed: shapely.Geometry,
     out: list[np.ndarray] = []
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         out += _band_lanes(need, float(a), float(b), r=r, workspace=workspace, excuse=excuse)
+    if sensing is not None and not sensing.is_empty:
+        target = sensing.difference(sensed) if not sensed.is_empty else sensing
+        rest = target.difference(_footprint(out, R_CHECK * r)) if out else target
+        for piece in shapely.get_parts(rest):
+            if isinstance(piece, Polygon) and piece.area > COVER_RTOL * max(target.area, 1e-12):
+                out += reach_lanes(workspace, piece, r=r, h=h_max)
     return out
 
 

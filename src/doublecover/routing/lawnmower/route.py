@@ -152,7 +152,8 @@ def _plan_strip(problem: PlanningProblem, x0: float, x1: float, trails: list[Pie
     sc = problem.scenario
     robot = sc.robot
     strip = vertical_strip(sc.workspace, x0, x1)
-    lanes = strip_lanes(strip, *footprints, r=robot.r, workspace=sc.workspace)
+    sensing = None if problem.sensing is None else vertical_strip(problem.sensing, x0, x1)
+    lanes = strip_lanes(strip, *footprints, r=robot.r, workspace=sc.workspace, sensing=sensing)
     lane_pieces = _boustrophedon([_lane_piece(ln[0, 0], ln[0, 1], ln[1, 1]) for ln in lanes])
     pieces = lane_pieces + trails
     if not pieces:

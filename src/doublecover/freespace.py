@@ -1,0 +1,153 @@
+"""Shortest free paths in a polygon with holes: a visibility graph built once per polygon.
+
+:class:`FreeSpace` holds the polygon's vertices, which pairs of them see each
+other (the segment between them stays in the polygon, 1e-9 m tolerance) and
+the all-pairs shortest distances between vertices.  A query between two
+points is then a straight line when they see each other (the fast path), and
+otherwise the best ``p -> vertex -> ... -> vertex -> q`` route, found with
+one min-plus product; no graph is rebuilt per query.  :meth:`FreeSpace.of`
+keeps the last few polygons' visibility graphs, so every stage that asks for
+free paths in the same centre space shares one.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+import shapely
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+from shapely.geometry import LineString, MultiPolygon, Polygon
+
+from doublecover.errors import InfeasiblePlanError
+
+#: Tolerance [m] within which a segment counts as inside the polygon.
+TOL = 1e-9
+#: How many polygons' visibility graphs :meth:`FreeSpace.of` keeps.
+CACHE_SIZE = 8
+
+
+class FreeSpace:
+    """The visibility graph of one polygon (holes allowed), for shortest free paths.
+
+    Parameters
+    ----------
+    polygon : shapely.Polygon or MultiPolygon
+        The region the paths must stay in [m].
+
+    Examples
+    --------
+    >>> from shapely.geometry import box
+    >>> fs = FreeSpace(box(0, 0, 4, 2).difference(box(1.5, 0.5, 2.5, 2.0)))
+    >>> round(fs.distance(np.array([1.0, 1.5]), np.array([3.0, 1.5])), 3)
+    3.162
+    """
+
+    _cache: OrderedDict[bytes, FreeSpace] = OrderedDict()
+
+    def __init__(self, polygon: Polygon | MultiPolygon) -> None:
+        self.polygon = polygon
+        self.grown = polygon.buffer(TOL)
+        shapely.prepare(self.grown)
+        self.convex = bool(polygon.equals(polygon.convex_hull))
+        rings = [np.asarray(ring.coords)[:-1] for part in shapely.get_parts(polygon)
+                 if isinstance(part, Polygon) for ring in (part.exterior, *part.interiors)]
+        self.vertices = np.vstack(rings) if rings else np.zeros((0, 2))
+        v = self.vertices
+        n = len(v)
+        i, j = np.triu_indices(n, 1)
+        d = np.linalg.norm(v[i] - v[j], axis=1)
+        ok = shapely.covers(self.grown, shapely.linestrings(np.stack([v[i], v[j]], axis=1)))
+        graph = csr_matrix((d[ok], (i[ok], j[ok])), shape=(n, n))
+        self.dist, self.pred = shortest_path(graph, directed=False, return_predecessors=True)
+
+    @classmethod
+    def of(cls, polygon: Polygon | MultiPolygon) -> FreeSpace:
+        """The (cached) free space of ``polygon``."""
+        key = shapely.to_wkb(polygon)
+        fs = cls._cache.get(key)
+        if fs is None:
+            fs = cls(polygon)
+            cls._cache[key] = fs
+            while len(cls._cache) > CACHE_SIZE:
+                cls._cache.popitem(last=False)
+        else:
+            cls._cache.move_to_end(key)
+        return fs
+
+    def sees(self, p: np.ndarray, q: np.ndarray) -> bool:
+        """True when the segment p-q stays in the polygon."""
+        return bool(np.allclose(p, q) or self.grown.covers(LineString([p, q])))
+
+    def _reach(self, pts: np.ndarray) -> np.ndarray:
+        """(M, V) distances from each point to each vertex it sees (inf otherwise)."""
+        v = self.vertices
+        m, n = len(pts), len(v)
+        out = np.full((m, n), np.inf)
+        if m == 0 or n == 0:
+            return out
+        a = np.repeat(np.arange(m), n)
+        b = np.tile(np.arange(n), m)
+        segs = shapely.linestrings(np.stack([pts[a], v[b]], axis=1))
+        ok = shapely.covers(self.grown, segs) | np.all(pts[a] == v[b], axis=1)
+        out[a[ok], b[ok]] = np.linalg.norm(pts[a[ok]] - v[b[ok]], axis=1)
+        return out
+
+    def path(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The shortest path from ``p`` to ``q`` in the polygon, a (K, 2) polyline [m].
+
+        Raises
+        ------
+        InfeasiblePlanError
+            When no path exists (a point outside the polygon or in another piece).
+        """
+        p = np.asarray(p, dtype=float)
+        q = np.asarray(q, dtype=float)
+        if self.sees(p, q):
+            return np.vstack([p, q])
+        rp, rq = self._reach(p[None, :])[0], self._reach(q[None, :])[0]
+        total = rp[:, None] + self.dist + rq[None, :]
+        k = int(np.argmin(total))
+        a, b = divmod(k, len(self.vertices))
+        if not np.isfinite(total[a, b]):
+            raise InfeasiblePlanError(
+                f"no free path from ({p[0]:.3f}, {p[1]:.3f}) to ({q[0]:.3f}, {q[1]:.3f})")
+        chain = [b]
+        while chain[-1] != a:
+            chain.append(int(self.pred[a, chain[-1]]))
+        return np.vstack([p, self.vertices[chain[::-1]], q])
+
+    def distance(self, p: np.ndarray, q: np.ndarray) -> float:
+        """Length of :meth:`path` [m]."""
+        xy = self.path(p, q)
+        return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+
+    def distances(self, pts: np.ndarray) -> np.ndarray:
+        """(M, M) free-path distances between points [m] (inf between unconnected ones).
+
+        Straight where two points see each other; otherwise through the
+        visibility graph (Euclidean distance is only a lower bound).
+        """
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        m = len(pts)
+        out = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+        if m < 2 or self.convex:
+            return out
+        i, j = np.triu_indices(m, 1)
+        ok = shapely.covers(self.grown, shapely.linestrings(np.stack([pts[i], pts[j]], axis=1)))
+        ok |= out[i, j] == 0
+        if ok.all():
+            return out
+        reach = self._reach(pts)
+        # via[a, w] = least distance from point a to vertex w through the graph.
+        via = np.full_like(reach, np.inf)
+        for start in range(0, m, 64):
+            blk = reach[start:start + 64]
+            via[start:start + 64] = np.min(blk[:, :, None] + self.dist[None, :, :], axis=1)
+        bi, bj = i[~ok], j[~ok]
+        for start in range(0, len(bi), 4096):
+            a, b = bi[start:start + 4096], bj[start:start + 4096]
+            d = np.min(via[a] + reach[b], axis=1)
+            out[a, b] = out[b, a] = d
+        return out
