@@ -1,7 +1,7 @@
 """Shortest free paths in a polygon with holes: a visibility graph built once per polygon.
 
 :class:`FreeSpace` holds the polygon's vertices, which pairs of them see each
-other (the segment between them stays in the polygon, 1e-9 m tolerance) and
+other (the segment between them stays in the polygon, :data:`TOL`) and
 the all-pairs shortest distances between vertices.  A query between two
 points is then a straight line when they see each other (the fast path), and
 otherwise the best ``p -> vertex -> ... -> vertex -> q`` route, found with
@@ -22,8 +22,11 @@ from shapely.geometry import LineString, MultiPolygon, Polygon
 
 from doublecover.errors import InfeasiblePlanError
 
-#: Tolerance [m] within which a segment counts as inside the polygon.
-TOL = 1e-9
+#: Tolerance [m] within which a segment counts as inside the polygon: the
+#: Reeb vertices of A_w are snapped to a 1e-6 m grid, so a critical point on
+#: an inflated obstacle may lie up to 0.71e-6 m inside it (the invariant
+#: checker allows 1e-6 m).
+TOL = 8e-7
 #: How many polygons' visibility graphs :meth:`FreeSpace.of` keeps.
 CACHE_SIZE = 8
 

@@ -16,6 +16,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from doublecover.decomposition import H_MAX_FRACTION
+from doublecover.freespace import FreeSpace
 from doublecover.graphs import free_path, polyline_length
 from doublecover.routing import PlanningProblem
 from doublecover.routing.baselines import vertical_strip
@@ -81,15 +82,10 @@ class _Moves:
         return self.paths[key]
 
     def matrix(self, pts: np.ndarray) -> np.ndarray:
-        D = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
         if self.convex or len(pts) < 2:
-            return D
-        i, j = np.triu_indices(len(pts), 1)
-        segs = shapely.linestrings(np.stack([pts[i], pts[j]], axis=1))
-        blocked = ~shapely.covers(self.grown, segs) & (D[i, j] > 0)
-        for a, b in zip(i[blocked], j[blocked], strict=True):
-            D[a, b] = D[b, a] = polyline_length(self.path(pts[a], pts[b]))
-        return D
+            return np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+        # Free-path lengths in one batch through the cached visibility graph.
+        return FreeSpace.of(self.workspace).distances(pts)
 
 
 @dataclass(frozen=True)
