@@ -149,14 +149,16 @@ def _scenario_data(p: Path) -> dict[str, Any] | None:
 
 
 def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence[float] | None,
-                  scale: float | None, config: str | None, sweep_angle: float | None
-                  ) -> tuple[Scenario, dict[str, float]]:
+                  scale: float | None, config: str | None, sweep_angle: float | None,
+                  obstacles: str | None = None) -> tuple[Scenario, dict[str, float]]:
     """A scenario from a crack map or scenario file plus command-line overrides.
 
-    Raster maps are pruned of spurs shorter than the configured ``robot.a``.
+    Raster maps are pruned of spurs shorter than the configured ``robot.a``;
+    ``obstacles`` is an obstacle mask for a raster map (same pixel frame,
+    non-zero = obstacle).  GeoJSON maps may hold the site and its obstacles.
     Returns the scenario and the time spent extracting cracks [s].
     """
-    from doublecover.cracks.io import load_crack_map
+    from doublecover.cracks.io import load_site_map
     from doublecover.scenario import RobotParams
 
     p = Path(path)
@@ -172,6 +174,10 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
     timings: dict[str, float] = {}
     data = _scenario_data(p)
     if data is not None:
+        if obstacles is not None:
+            raise InvalidScenarioError(
+                "--obstacles takes a mask for an image map; a scenario file lists its "
+                "'obstacles'")
         sc = Scenario.from_dict(data)
         if ws_poly is not None:
             sc = sc.replace(workspace=ws_poly)
@@ -179,9 +185,11 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
             sc = sc.replace(robot=robot, team=team)
     else:
         t0 = time.perf_counter()
-        cracks, ws = load_crack_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a)
+        site = load_site_map(p, workspace=ws_poly, scale=scale, min_spur=robot.a,
+                             obstacles_mask=obstacles)
         timings["extract"] = time.perf_counter() - t0
-        sc = Scenario(workspace=ws, cracks=cracks, robot=robot, team=team, name=p.stem)
+        sc = Scenario(workspace=site.workspace, cracks=site.cracks, robot=robot, team=team,
+                      name=p.stem, obstacles=site.obstacles)
     if n_robots is not None:
         sc = sc.replace(team=TeamParams(n_robots=n_robots, alpha=sc.team.alpha))
     if sweep_angle is not None:
@@ -218,7 +226,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     auto = args.sweep_angle == "auto"
     sc, timings = load_scenario(args.map, n_robots=args.robots, workspace=args.workspace,
                                 scale=args.scale, config=args.config,
-                                sweep_angle=None if auto else args.sweep_angle)
+                                sweep_angle=None if auto else args.sweep_angle,
+                                obstacles=args.obstacles)
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
     if auto:
         result = plan_auto_angle(sc, planner=args.planner, seed=args.seed,
@@ -255,26 +264,42 @@ def cmd_generate(args: argparse.Namespace) -> int:
     if out.exists() and not args.force:
         raise UserError(f"{out} already exists; pass --force to overwrite it")
     ws = Scenario.rectangle(*(args.workspace or PAPER_WORKSPACE))
-    cracks = generate_crack_network(ws, density=args.density, distribution=args.distribution,
-                                    rng=args.seed)
+    obstacles: tuple[Any, ...] = ()
+    if args.obstacles:
+        from doublecover.cracks.holey import generate_holey_site
+
+        minx, miny, maxx, maxy = ws.bounds
+        holey = generate_holey_site("rect", n_obstacles=args.obstacles, size=(maxx, maxy),
+                                    density=args.density, rng=args.seed)
+        cracks, obstacles = holey.cracks, holey.obstacles
+    else:
+        cracks = generate_crack_network(ws, density=args.density,
+                                        distribution=args.distribution, rng=args.seed)
     suffix = out.suffix.lower()
     if suffix in (".geojson", ".json"):
-        data = {"type": "FeatureCollection", "features": [
-            {"type": "Feature", "properties": {"crack": i},
-             "geometry": {"type": "LineString", "coordinates": p.tolist()}}
-            for i, p in enumerate(cracks.polylines)]}
-        _write_text(out, _json_text(data))
+        features = [{"type": "Feature", "properties": {"crack": i, "role": "crack"},
+                     "geometry": {"type": "LineString", "coordinates": p.tolist()}}
+                    for i, p in enumerate(cracks.polylines)]
+        if obstacles:
+            features.insert(0, {"type": "Feature", "properties": {"role": "site"},
+                                "geometry": ws.__geo_interface__})
+            features += [{"type": "Feature", "properties": {"role": "obstacle", "obstacle": k},
+                          "geometry": ob.__geo_interface__} for k, ob in enumerate(obstacles)]
+        _write_text(out, _json_text({"type": "FeatureCollection", "features": features}))
     elif suffix in (".yaml", ".yml"):
         import yaml
 
-        sc = Scenario(workspace=ws, cracks=cracks, name=out.stem)
+        sc = Scenario(workspace=ws, cracks=cracks, name=out.stem, obstacles=obstacles)
         d = sc.to_dict()
         d["workspace"] = [float(v) for v in (args.workspace or PAPER_WORKSPACE)]
+        if not obstacles:
+            del d["obstacles"]
         _write_text(out, yaml.safe_dump(d, sort_keys=False))
     else:
         raise UserError(f"--out must end in .geojson, .json or .yaml, got {out.name!r}")
     print(f"wrote {out}: {len(cracks.polylines)} cracks, {cracks.length:.2f} m "
-          f"({args.distribution}, density {args.density}, seed {args.seed})")
+          f"({args.distribution}, density {args.density}, seed {args.seed})"
+          + (f", {len(obstacles)} obstacles" if obstacles else ""))
     return 0
 
 
@@ -359,6 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scale", type=_finite_float, metavar="M_PER_PX",
                     help="image scale [m/px] (default: fit the image to the workspace)")
     sp.add_argument("--config", help="YAML/JSON file with 'robot' and 'team' sections")
+    sp.add_argument("--obstacles", metavar="MASK",
+                    help="obstacle mask for an image map: same pixel size and frame, "
+                         "non-zero pixels are obstacles")
     sp.add_argument("--sweep-angle", type=_sweep_angle, default=None, metavar="DEG|auto",
                     help="direction of the sweep lanes [deg] (default: 0, lanes along y); "
                          "'auto': the best of 0, 90 deg and the site's and cracks' principal "
@@ -376,6 +404,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--distribution", choices=("uniform", "gaussian"), default="uniform")
     sp.add_argument("--seed", type=_seed, default=0)
     sp.add_argument("--workspace", nargs=2, type=_finite_float, metavar=("L", "W"))
+    sp.add_argument("--obstacles", type=_positive_int, default=0, metavar="K",
+                    help="also place K obstacles (a site with holes; uniform cracks)")
     sp.add_argument("--out", required=True, help="output file (.geojson or .yaml scenario)")
     sp.add_argument("--force", action="store_true")
     sp.set_defaults(func=cmd_generate)
@@ -401,6 +431,32 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Print each distinct :class:`ObstacleWarning` once, as one line on stderr."""
+    import warnings
+
+    from doublecover.errors import ObstacleWarning
+
+    seen: set[str] = set()
+    original = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: Any = None, line: str | None = None) -> None:
+        if not issubclass(category, ObstacleWarning):
+            original(message, category, filename, lineno, file, line)
+            return
+        text = str(message)
+        if text not in seen:
+            seen.add(text)
+            print(f"doublecover: warning: {text}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ObstacleWarning)
+        warnings.showwarning = show
+        yield
+
+
 def _default_planner() -> str:
     from doublecover.routing import planner_names
 
@@ -420,7 +476,8 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_USAGE
     try:
-        return int(args.func(args))
+        with _one_line_warnings():
+            return int(args.func(args))
     except DoubleCoverError as exc:
         print(f"doublecover: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -44,7 +44,7 @@ class FreeSpace:
     >>> from shapely.geometry import box
     >>> fs = FreeSpace(box(0, 0, 4, 2).difference(box(1.5, 0.5, 2.5, 2.0)))
     >>> round(fs.distance(np.array([1.0, 1.5]), np.array([3.0, 1.5])), 3)
-    3.162
+    3.236
     """
 
     _cache: OrderedDict[bytes, FreeSpace] = OrderedDict()

@@ -27,12 +27,13 @@ ignored and the workspace defaults to ``PAPER_WORKSPACE``.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from shapely.geometry import Polygon, box
 
-from doublecover.cracks.geojson import _read_geojson
+from doublecover.cracks.geojson import _read_geojson, read_geojson_site
 from doublecover.cracks.raster import (
     _IMAGE_SUFFIXES,
     _MAT_SUFFIXES,
@@ -46,7 +47,7 @@ from doublecover.cracks.raster import frame_for as frame_for
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import PAPER_WORKSPACE, CrackNetwork
 
-__all__ = ["check_crack_mask", "load_crack_map", "raster_to_network", "read_raster_mask",
+__all__ = ["check_crack_mask", "load_crack_map", "load_site_map", "SiteMap", "mask_obstacles", "raster_to_network", "read_raster_mask",
            "RasterFrame", "DEFAULT_MIN_SPUR"]
 
 _GEOJSON_SUFFIXES = {".geojson", ".json"}
@@ -117,6 +118,98 @@ def load_crack_map(
     net, ws = raster_to_network(mask, workspace=workspace, scale=scale, min_spur=min_spur,
                                 skeletonized=False, name=p.name)
     return net, ws
+
+
+@dataclass(frozen=True)
+class SiteMap:
+    """A crack map placed in the world with its site and obstacles.
+
+    Attributes
+    ----------
+    cracks : CrackNetwork
+    workspace : shapely.Polygon
+        The site W [m] (its holes moved to ``obstacles``).
+    obstacles : tuple of shapely.Polygon
+        Obstacles and no-go zones [m].
+    """
+
+    cracks: CrackNetwork
+    workspace: Polygon
+    obstacles: tuple[Polygon, ...] = ()
+
+
+def load_site_map(
+    path: str | Path,
+    *,
+    workspace: Polygon | None = None,
+    scale: float | None = None,
+    min_spur: float = DEFAULT_MIN_SPUR,
+    obstacles_mask: str | Path | None = None,
+) -> SiteMap:
+    """:func:`load_crack_map` plus the site's obstacles.
+
+    GeoJSON FeatureCollections may carry a ``site`` polygon (used as W
+    unless ``workspace`` is given) and ``obstacle`` / ``no_go`` polygons
+    (:mod:`doublecover.cracks.geojson`).  A raster map may come with
+    ``obstacles_mask``, an image of the same pixel size in the same frame
+    whose non-zero pixels are obstacles.
+
+    Raises
+    ------
+    InvalidScenarioError
+        As :func:`load_crack_map`; an obstacle mask for a GeoJSON map, or
+        one of another size, unreadable, or without any obstacle pixel.
+    """
+    p = Path(path)
+    if p.suffix.lower() in _GEOJSON_SUFFIXES:
+        if obstacles_mask is not None:
+            raise InvalidScenarioError(
+                "--obstacles takes a mask for an image map; a GeoJSON map gives its obstacles "
+                "as features with role 'obstacle'")
+        if workspace is not None:
+            _check_workspace(workspace)
+        geo = read_geojson_site(p)
+        ws = workspace if workspace is not None else (
+            geo.site if geo.site is not None else box(0.0, 0.0, *PAPER_WORKSPACE))
+        return SiteMap(geo.cracks, ws, geo.obstacles)
+    net, ws = load_crack_map(p, workspace=workspace, scale=scale, min_spur=min_spur)
+    if obstacles_mask is None:
+        return SiteMap(net, ws)
+    mask = read_raster_mask(p)
+    frame = frame_for(mask.shape, workspace=workspace, scale=scale)
+    return SiteMap(net, ws, mask_obstacles(Path(obstacles_mask), mask.shape, frame))
+
+
+def mask_obstacles(path: Path, shape: tuple[int, ...], frame: RasterFrame
+                   ) -> tuple[Polygon, ...]:
+    """The obstacles of a mask image (non-zero pixels) in the crack map's frame [m]."""
+    import numpy as np
+    import shapely
+
+    from doublecover.cracks.raster import _read_image_grey
+
+    if not path.exists():
+        raise InvalidScenarioError(f"cannot read obstacle mask {path}: no such file")
+    grey = np.asarray(_read_image_grey(path))
+    if grey.shape[:2] != tuple(shape[:2]):
+        raise InvalidScenarioError(
+            f"the obstacle mask {path.name} is {grey.shape[1]} x {grey.shape[0]} px, the crack "
+            f"map {shape[1]} x {shape[0]} px: they must share one pixel frame")
+    on = grey != 0
+    if not on.any():
+        raise InvalidScenarioError(f"the obstacle mask {path.name} has no obstacle pixel")
+    boxes = []
+    height = on.shape[0]
+    for row in np.flatnonzero(on.any(axis=1)):
+        line = np.concatenate([[False], on[row], [False]])
+        d = np.diff(line.astype(np.int8))
+        starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+        y0 = frame.origin[1] + (height - row - 1) * frame.scale
+        for a, b in zip(starts, ends, strict=True):
+            x0 = frame.origin[0] + a * frame.scale
+            boxes.append(box(x0, y0, frame.origin[0] + b * frame.scale, y0 + frame.scale))
+    merged = shapely.union_all(boxes)
+    return tuple(g for g in shapely.get_parts(merged) if isinstance(g, Polygon))
 
 
 def _check_workspace(ws: Any) -> None:
