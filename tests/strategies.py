@@ -111,3 +111,20 @@ def small_polylines(draw: st.DrawFn, max_points: int = 9) -> np.ndarray:
     if len(xy) < 2:
         xy = np.array([[0.0, 0.0], [1.0, 0.0]])
     return xy
+
+
+@st.composite
+def holey_sites(draw: st.DrawFn, *, max_obstacles: int = 10, n_robots: int | None = None):
+    """A generated site with obstacles (:func:`doublecover.cracks.holey.generate_holey_site`):
+    rectangle, L or U, 1 to ``max_obstacles`` obstacles, some on the boundary, and
+    sometimes a thin obstacle between two close cracks."""
+    from doublecover.cracks.holey import SITE_KINDS, generate_holey_site
+    from doublecover.scenario import TeamParams
+
+    kind = draw(st.sampled_from(SITE_KINDS))
+    k = draw(st.integers(1, max_obstacles))
+    seed = draw(st.integers(0, 2**32 - 1))
+    n = draw(st.integers(1, 3)) if n_robots is None else n_robots
+    return generate_holey_site(kind, n_obstacles=k, rng=seed, density=40.0,
+                               touching=draw(st.sampled_from([0.0, 0.3, 1.0])),
+                               close_cracks=draw(st.booleans()), team=TeamParams(n_robots=n))

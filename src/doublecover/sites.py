@@ -175,8 +175,8 @@ def site_geometry(workspace: Polygon, obstacles: Polygon | MultiPolygon, *, clea
         return SiteGeometry(obstacles, Polygon(), workspace, workspace)
     inflated = inflate(obstacles, clearance)
     sensing = _polygonal(workspace.difference(obstacles))
-    pieces = sorted(shapely.get_parts(_polygonal(workspace.difference(inflated))),
-                    key=lambda p: (-p.area, p.bounds))
+    pieces = sorted((p for p in shapely.get_parts(_polygonal(workspace.difference(inflated)))
+                     if not p.is_empty), key=lambda p: (-p.area, p.bounds))
     if not pieces:
         raise InvalidScenarioError(
             f"the obstacles and the robot's clearance ({clearance:.3f} m) leave no room "

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from shapely import affinity
 from shapely.geometry import Polygon, box
 
 from doublecover.cracks.geojson import _read_geojson, read_geojson_site
@@ -198,18 +199,19 @@ def mask_obstacles(path: Path, shape: tuple[int, ...], frame: RasterFrame
     on = grey != 0
     if not on.any():
         raise InvalidScenarioError(f"the obstacle mask {path.name} has no obstacle pixel")
+    # Pixel boxes in integer pixel units (exact unions), then scaled into the world.
     boxes = []
     height = on.shape[0]
     for row in np.flatnonzero(on.any(axis=1)):
         line = np.concatenate([[False], on[row], [False]])
         d = np.diff(line.astype(np.int8))
-        starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-        y0 = frame.origin[1] + (height - row - 1) * frame.scale
-        for a, b in zip(starts, ends, strict=True):
-            x0 = frame.origin[0] + a * frame.scale
-            boxes.append(box(x0, y0, frame.origin[0] + b * frame.scale, y0 + frame.scale))
-    merged = shapely.union_all(boxes)
-    return tuple(g for g in shapely.get_parts(merged) if isinstance(g, Polygon))
+        y0 = float(height - row - 1)
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True):
+            boxes.append(box(float(a), y0, float(b), y0 + 1.0))
+    merged = shapely.simplify(shapely.union_all(boxes), 0.0)
+    world = affinity.affine_transform(merged, [frame.scale, 0.0, 0.0, frame.scale,
+                                               float(frame.origin[0]), float(frame.origin[1])])
+    return tuple(g for g in shapely.get_parts(world) if isinstance(g, Polygon))
 
 
 def _check_workspace(ws: Any) -> None:

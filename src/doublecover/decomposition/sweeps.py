@@ -21,17 +21,20 @@ def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
     abscissa it passes, each on the straight hop clamped to the cell's slice
     there: consecutive points then lie in one trapezoid, so every piece of the
     polyline is inside the cell, also where a vertical edge changes the slice
-    at that abscissa.
+    at that abscissa.  A hop that starts or ends on a vertex abscissa (a lane
+    along a vertical wall, as beside an obstacle's clearance ring) gets the
+    point just inside it too.
     """
     lo_x, hi_x = sorted((float(p[0]), float(q[0])))
     xs = np.unique(np.asarray(cell.polygon.exterior.coords)[:, 0])
-    xs = xs[(xs > lo_x) & (xs < hi_x)]
+    xs = xs[(xs >= lo_x) & (xs <= hi_x)]
     step = 1e-9 * max(1.0, abs(hi_x))
     right = p[0] < q[0]
     out = []
     for x in xs if right else xs[::-1]:
         for xx in ((x - step, x + step) if right else (x + step, x - step)):
-            xx = min(max(xx, lo_x), hi_x)
+            if not lo_x < xx < hi_x:
+                continue  # p's and q's own abscissae: they are on the slice already
             t = (xx - p[0]) / (q[0] - p[0])
             y = p[1] + t * (q[1] - p[1])
             sl = slice_of(cell.polygon, float(xx))

@@ -36,6 +36,7 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
     ws = plan.scenario.workspace
     x, y = ws.exterior.xy
     artists += ax.plot(x, y, color="0.3", lw=1.0)
+    artists += _plot_obstacles(plan, ax)
     for i, pl in enumerate(plan.scenario.cracks.polylines):
         artists += ax.plot(pl[:, 0], pl[:, 1], color="black", lw=2.6, solid_capstyle="round",
                            label="crack" if i == 0 else None, zorder=2)
@@ -72,6 +73,27 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
         ax.set_title(title, fontsize=10)
     if legend:
         ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    return artists
+
+
+def _plot_obstacles(plan: Plan, ax: Any) -> list[Any]:
+    """Holes and obstacles filled grey, their clearance outlines dotted."""
+    import shapely
+
+    sc = plan.scenario
+    artists: list[Any] = []
+    holes = [sc.workspace.difference(sc.sensing_region)] if sc.obstacles else []
+    for k, ob in enumerate(g for h in holes for g in shapely.get_parts(h)
+                           if g.geom_type == "Polygon"):
+        x, y = ob.exterior.xy
+        artists += ax.fill(x, y, color="0.55", alpha=0.8, lw=0, zorder=1,
+                           label="obstacle" if k == 0 else None)
+    if sc.obstacles:
+        for k, ring in enumerate(r for g in shapely.get_parts(sc.inflated_obstacles)
+                                 for r in (g.exterior, *g.interiors)):
+            x, y = ring.xy
+            artists += ax.plot(x, y, ":", color="0.35", lw=0.8, zorder=1,
+                               label="clearance" if k == 0 else None)
     return artists
 
 
