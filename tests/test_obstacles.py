@@ -145,7 +145,7 @@ def test_free_paths_are_shortest_and_stay_in_the_centre_space(sc: Scenario, seed
     D = fs.distances(P)
     assert np.allclose(D, D.T)
     euclid = np.linalg.norm(P[:, None] - P[None], axis=2)
-    assert np.all(D >= euclid - 1e-9)  # Euclidean distance is only a lower bound
+    assert np.all(euclid - 1e-9 <= D)  # Euclidean distance is only a lower bound
     for i, j in [(0, 1), (2, 3), (4, 5)]:
         path = fs.path(P[i], P[j])
         assert np.allclose(path[0], P[i]) and np.allclose(path[-1], P[j])

@@ -345,17 +345,17 @@ class Scenario:
     @property
     def sensing_region(self) -> Polygon | MultiPolygon:
         """S = W minus the obstacles: what must be sensed (W without obstacles)."""
-        return self._site.sensing  # type: ignore[attr-defined,no-any-return]
+        return self._site.sensing  # type: ignore[attr-defined]
 
     @property
     def centre_space(self) -> Polygon:
         """F = W minus the inflated obstacles: where the robot centre may be."""
-        return self._site.centre_space  # type: ignore[attr-defined,no-any-return]
+        return self._site.centre_space  # type: ignore[attr-defined]
 
     @property
     def inflated_obstacles(self) -> Polygon | MultiPolygon:
         """The merged obstacles inflated by the clearance (empty without obstacles)."""
-        return self._site.inflated  # type: ignore[attr-defined,no-any-return]
+        return self._site.inflated  # type: ignore[attr-defined]
 
     @staticmethod
     def rectangle(length: float, width: float) -> Polygon:

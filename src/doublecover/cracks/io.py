@@ -48,7 +48,8 @@ from doublecover.cracks.raster import frame_for as frame_for
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import PAPER_WORKSPACE, CrackNetwork
 
-__all__ = ["check_crack_mask", "load_crack_map", "load_site_map", "SiteMap", "mask_obstacles", "raster_to_network", "read_raster_mask",
+__all__ = ["check_crack_mask", "load_crack_map", "load_site_map", "SiteMap", "mask_obstacles",
+           "raster_to_network", "read_raster_mask",
            "RasterFrame", "DEFAULT_MIN_SPUR"]
 
 _GEOJSON_SUFFIXES = {".geojson", ".json"}

@@ -75,6 +75,31 @@ __all__ = [
 ]
 
 
+def _checked_layout(r: float, h_max: float | None, layout: str) -> float:
+    """The lane half-spacing (default ``0.95 r``); named errors for a bad one or layout."""
+    if h_max is None:
+        h_max = H_MAX_FRACTION * r
+    if not (math.isfinite(h_max) and 0 < h_max < r):
+        raise InvalidScenarioError(f"lane half-spacing h_max must be in (0, r), got {h_max!r}")
+    if layout not in (SITE, PER_CELL):
+        raise InvalidScenarioError(f"lane layout must be 'site' or 'cell', got {layout!r}")
+    return float(h_max)
+
+
+def _lanes(polys: list[Polygon], workspace: Polygon, to_sense: Polygon | MultiPolygon, *,
+           r: float, h_max: float, layout: str, share_lanes: bool, beyond_cells: bool
+           ) -> tuple[list[tuple[np.ndarray, ...]], float]:
+    """Every cell's lanes in ``layout``, sensing ``to_sense``; and the site lanes' spacing."""
+    if layout == SITE:
+        lane_sets, spacing, _ = site_lanes(polys, to_sense, r=r, h_max=h_max,
+                                           beyond_cells=beyond_cells)
+        return lane_sets, spacing
+    lane_sets = [clip_lanes(workspace, cell_lanes(p, r=r, h_max=h_max)) for p in polys]
+    if share_lanes:
+        lane_sets = prune_shared(lane_sets, to_sense, r=r)
+    return lane_sets, math.nan
+
+
 def decompose(
     workspace: Polygon,
     service_lines: Sequence[np.ndarray],
@@ -109,11 +134,8 @@ def decompose(
         False keeps the classic per-cell lanes.  (The site layout always
         shares.)
     sensing : shapely.Polygon, optional
-        What must be sensed when it is more than ``workspace``: on a site
-        with obstacles, ``workspace`` is the centre space F (W minus the
-        inflated obstacles) and ``sensing`` is S (W minus the obstacles).
-        Cells and lanes stay in F; lanes sense S minus A_c
-        (:attr:`Decomposition.target`).
+        S (W minus the obstacles) when ``workspace`` is the centre space F:
+        cells and lanes stay in F, lanes sense S minus A_c (``target``).
 
     Returns
     -------
@@ -137,33 +159,21 @@ def decompose(
     (4, 4, 1)
     """
     lines = check_inputs(workspace, service_lines, r)
-    if h_max is None:
-        h_max = H_MAX_FRACTION * r
-    if not (math.isfinite(h_max) and 0 < h_max < r):
-        raise InvalidScenarioError(f"lane half-spacing h_max must be in (0, r), got {h_max!r}")
-    if layout not in (SITE, PER_CELL):
-        raise InvalidScenarioError(f"lane layout must be 'site' or 'cell', got {layout!r}")
+    h_max = _checked_layout(r, h_max, layout)
     sensed = sensed_region(workspace, lines, r)
     free = free_region(workspace, sensed)
-    target = None
-    if sensing is not None and not sensing.equals(workspace):
-        target = free_region(sensing, sensed_region(sensing, lines, r))
-    spacing = 2.0 * h_max if layout == SITE else math.nan
+    target = (None if sensing is None or sensing.equals(workspace)
+              else free_region(sensing, sensed_region(sensing, lines, r)))
     if free.is_empty:
-        return Decomposition(sensed, free, (), np.zeros((0, 2)), float(r), layout, spacing,
-                             target)
-    to_sense = free if target is None else target
+        return Decomposition(sensed, free, (), np.zeros((0, 2)), float(r), layout,
+                             2.0 * h_max if layout == SITE else math.nan, target)
     raw = boustrophedon_cells(free)
     eps = 1e-9 * max(1.0, float(np.abs(free.bounds).max()))
     reeb_pos, ends = reeb_vertices(raw, eps)
     polys = [poly for poly, _, _ in raw]
-    if layout == SITE:
-        lane_sets, spacing, _ = site_lanes(polys, to_sense, r=r, h_max=h_max,
-                                           beyond_cells=target is not None)
-    else:
-        lane_sets = [clip_lanes(workspace, cell_lanes(p, r=r, h_max=h_max)) for p in polys]
-        if share_lanes:
-            lane_sets = prune_shared(lane_sets, to_sense, r=r)
+    lane_sets, spacing = _lanes(polys, workspace, free if target is None else target, r=r,
+                                h_max=h_max, layout=layout, share_lanes=share_lanes,
+                                beyond_cells=target is not None)
     cells = tuple(Cell(id=n, polygon=poly, left=lk, right=rk,
                        lanes=clip_lanes(workspace, lane_sets[n]))
                   for n, (poly, (lk, rk)) in enumerate(zip(polys, ends, strict=True)))
