@@ -29,6 +29,8 @@ from doublecover.errors import InfeasiblePlanError
 TOL = 8e-7
 #: How many polygons' visibility graphs :meth:`FreeSpace.of` keeps.
 CACHE_SIZE = 8
+#: Points whose vertex distances one free space remembers before forgetting all.
+MEMO_POINTS = 200_000
 
 
 class FreeSpace:
@@ -64,6 +66,15 @@ class FreeSpace:
         ok = shapely.covers(self.grown, shapely.linestrings(np.stack([v[i], v[j]], axis=1)))
         graph = csr_matrix((d[ok], (i[ok], j[ok])), shape=(n, n))
         self.dist, self.pred = shortest_path(graph, directed=False, return_predecessors=True)
+        # Bounding boxes of the holes when the outer ring is convex (the prefilter
+        # of :meth:`_visible`); None otherwise.
+        self.hole_boxes: np.ndarray | None = None
+        if isinstance(polygon, Polygon):
+            outer = Polygon(polygon.exterior)
+            if outer.equals(outer.convex_hull):
+                self.hole_boxes = np.array([Polygon(r).bounds for r in polygon.interiors],
+                                           dtype=float).reshape(-1, 4)
+        self._memo: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
 
     @classmethod
     def of(cls, polygon: Polygon | MultiPolygon) -> FreeSpace:
@@ -130,27 +141,75 @@ class FreeSpace:
         """(M, M) free-path distances between points [m] (inf between unconnected ones).
 
         Straight where two points see each other; otherwise through the
-        visibility graph (Euclidean distance is only a lower bound).
+        visibility graph (Euclidean distance is only a lower bound).  Each
+        point's distances to the vertices are remembered: planners that ask again about the same
+        points (the lawnmower's strips share crack trails) pay for new ones only.
         """
         pts = np.asarray(pts, dtype=float).reshape(-1, 2)
         m = len(pts)
         out = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
         if m < 2 or self.convex:
             return out
+        keys = [(float(x), float(y)) for x, y in pts]
         i, j = np.triu_indices(m, 1)
-        ok = shapely.covers(self.grown, shapely.linestrings(np.stack([pts[i], pts[j]], axis=1)))
-        ok |= out[i, j] == 0
+        ok = self._visible(pts, keys, i, j) | (out[i, j] == 0)
         if ok.all():
             return out
-        reach = self._reach(pts)
-        # via[a, w] = least distance from point a to vertex w through the graph.
-        via = np.full_like(reach, np.inf)
-        for start in range(0, m, 64):
-            blk = reach[start:start + 64]
-            via[start:start + 64] = np.min(blk[:, :, None] + self.dist[None, :, :], axis=1)
         bi, bj = i[~ok], j[~ok]
+        need = np.unique(np.concatenate([bi, bj]))
+        via, reach = self._rows(pts, keys, need)
         for start in range(0, len(bi), 4096):
             a, b = bi[start:start + 4096], bj[start:start + 4096]
             d = np.min(via[a] + reach[b], axis=1)
             out[a, b] = out[b, a] = d
         return out
+
+    def _visible(self, pts: np.ndarray, keys: list[tuple[float, float]], i: np.ndarray,
+                 j: np.ndarray) -> np.ndarray:
+        """For each pair (i, j), whether the two points see each other.
+
+        With a convex outer ring only a segment whose bounding box meets a
+        hole's (or with an end outside the polygon) can be blocked: the
+        exact test runs on those alone.
+        """
+        seen = np.ones(len(i), dtype=bool)
+        if self.hole_boxes is None:
+            todo = np.arange(len(i))
+        else:
+            inside = shapely.contains_xy(self.grown, pts[:, 0], pts[:, 1])
+            lo = np.minimum(pts[i], pts[j])
+            hi = np.maximum(pts[i], pts[j])
+            hb = self.hole_boxes
+            meets = np.zeros(len(i), dtype=bool)
+            for start in range(0, len(hb), 64):
+                b = hb[start:start + 64]
+                meets |= np.any((lo[:, None, 0] <= b[None, :, 2])
+                                & (hi[:, None, 0] >= b[None, :, 0])
+                                & (lo[:, None, 1] <= b[None, :, 3])
+                                & (hi[:, None, 1] >= b[None, :, 1]), axis=1)
+            todo = np.flatnonzero(meets | ~inside[i] | ~inside[j])
+        if len(todo):
+            segs = shapely.linestrings(np.stack([pts[i[todo]], pts[j[todo]]], axis=1))
+            seen[todo] = shapely.covers(self.grown, segs)
+        return seen
+
+    def _rows(self, pts: np.ndarray, keys: list[tuple[float, float]], need: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """(M, V) arrays: through-the-graph and direct distances to the vertices (rows ``need``)."""
+        n = len(self.vertices)
+        via = np.full((len(pts), n), np.inf)
+        reach = np.full((len(pts), n), np.inf)
+        if len(self._memo) > MEMO_POINTS:
+            self._memo.clear()
+        missing = [k for k in need.tolist() if keys[k] not in self._memo]
+        if missing:
+            r = self._reach(pts[missing])
+            v = np.full_like(r, np.inf)
+            for start in range(0, len(missing), 64):
+                blk = r[start:start + 64]
+                v[start:start + 64] = np.min(blk[:, :, None] + self.dist[None, :, :], axis=1)
+            for t, k in enumerate(missing):
+                self._memo[keys[k]] = (v[t], r[t])
+        for k in need.tolist():
+            via[k], reach[k] = self._memo[keys[k]]
+        return via, reach
