@@ -376,7 +376,9 @@ def reach_lanes(region: Polygon, part: shapely.Geometry, *, r: float, h: float
     r_in = R_CHECK * r * math.cos(math.pi / (4 * QUAD_SEGS))
     out: list[np.ndarray] = []
     rx0, ry0, rx1, ry1 = region.bounds
-    eps = 1e-9 * max(1.0, abs(rx0), abs(rx1))
+    # Cells are snapped to a 1e-6 m grid: a lane on a cell's end abscissa may
+    # be outside the centre space itself, and clipping it to W would move it.
+    eps = min(2e-6, 0.25 * (rx1 - rx0))
     for piece in shapely.get_parts(part):
         if piece.area <= 0.0:
             continue
