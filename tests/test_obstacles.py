@@ -418,3 +418,13 @@ def test_library_errors_name_the_problem() -> None:
                  obstacles=(box(1, 1, 2, 2), box(5, 5, 6, 6)))
     with pytest.raises(InvalidScenarioError, match="crack 0 lies wholly inside obstacle 0"):
         Scenario(workspace=box(0, 0, 4, 3), cracks=cracks, obstacles=(box(-1, -1, 5, 0.5),))
+
+
+def test_a_clearance_beyond_the_sensing_radius_warns() -> None:
+    cracks = CrackNetwork.from_lists([[(0.3, 0.3), (1.0, 0.3)]])
+    with pytest.warns(ObstacleWarning, match="cannot all be sensed"):
+        Scenario(workspace=box(0, 0, 4, 3), cracks=cracks, obstacles=(box(2, 1, 3, 2),),
+                 robot=RobotParams(clearance=0.3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Scenario(workspace=box(0, 0, 4, 3), cracks=cracks, obstacles=(box(2, 1, 3, 2),))

@@ -14,6 +14,7 @@ import dataclasses
 import functools
 import json
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,12 +24,13 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, box
 
-from doublecover.errors import InvalidScenarioError
+from doublecover.errors import InvalidScenarioError, ObstacleWarning
 from doublecover.sites import (
     check_obstacles,
     clip_cracks,
     crack_clip_zone,
     default_clearance,
+    inflation_width,
     site_geometry,
 )
 
@@ -335,6 +337,11 @@ class Scenario:
         c = self.robot.centre_clearance
         site = site_geometry(self.workspace, merged, clearance=c, r=self.robot.r)
         object.__setattr__(self, "_site", site)
+        if obstacles and inflation_width(c) >= self.robot.r:
+            warnings.warn(
+                f"the robot's clearance ({c:.3f} m) is not below its sensing radius r = "
+                f"{self.robot.r} m: the obstacles' surroundings cannot all be sensed",
+                ObstacleWarning, stacklevel=3)
         if obstacles:
             zone = crack_clip_zone(merged, c, self.robot.a)
             kept = clip_cracks(self.cracks.polylines, obstacles, zone, site.centre_space,
