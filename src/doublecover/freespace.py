@@ -30,7 +30,7 @@ TOL = 8e-7
 #: How many polygons' visibility graphs :meth:`FreeSpace.of` keeps.
 CACHE_SIZE = 8
 #: Points whose vertex distances one free space remembers before forgetting all.
-MEMO_POINTS = 200_000
+MEMO_POINTS = 20_000
 
 
 class FreeSpace:
