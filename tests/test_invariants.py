@@ -20,7 +20,6 @@ from shapely.geometry import LineString
 
 from checkers import assert_plan_ok, check_plan
 from doublecover.cracks.generator import generate_crack_network
-from doublecover.errors import InfeasiblePlanError
 from doublecover.pipeline import plan, prepare
 from doublecover.routing import planner_names
 from doublecover.scenario import CrackNetwork, Scenario, TeamParams
@@ -159,8 +158,7 @@ def _scenarios() -> st.SearchStrategy[Scenario]:
                                        team=TeamParams(n_robots=n), sweep_angle=angle,
                                        name="hypothesis"),
         crack_networks().filter(lambda net: not runs_along_another(net)),
-        # Oblique sweeps: test_smscc_with_an_oblique_sweep (strict xfail).
-        st.integers(1, 4), st.sampled_from([0.0, 0.0, math.pi / 2]))
+        st.integers(1, 4), st.sampled_from([0.0, 0.0, math.pi / 2, 0.3]))
 
 
 @settings(max_examples=20, deadline=None,
@@ -205,11 +203,11 @@ def test_a_plan_does_not_depend_on_the_planners_run_before_on_the_same_problem()
     assert_plan_ok(plan(sc, planner="hcmr", prepared=shared), seed_replan=alone)
 
 
-@pytest.mark.xfail(strict=True, raises=InfeasiblePlanError, reason=(
-    "S-mSCC with a sweep angle off the axes: region_problem's graphs find no free "
-    "path between two points of one strip of the rotated workspace (found by the "
-    "Hypothesis test with angle 0.3; put 0.3 back into _scenarios when fixed)"))
 def test_smscc_with_an_oblique_sweep() -> None:
+    # Found by the Hypothesis test with angle 0.3: region_problem's graphs found
+    # no free path between two points of one strip of the rotated workspace
+    # (critical points snapped to the 1e-6 m grid lay just outside the strip,
+    # beyond the old 1e-9 m visibility tolerance; doublecover.freespace.TOL).
     cracks = generate_crack_network(WORKSPACE, density=50, distribution="uniform", rng=0)
     sc = Scenario(workspace=WORKSPACE, cracks=cracks, team=TeamParams(n_robots=3),
                   sweep_angle=0.3, name="u50-0-oblique")
