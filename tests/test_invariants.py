@@ -206,9 +206,10 @@ def test_a_plan_does_not_depend_on_the_planners_run_before_on_the_same_problem()
 
 
 def test_smscc_with_an_oblique_sweep() -> None:
-    # Found by the Hypothesis test with angle 0.3: a Reeb vertex snapped to the
-    # decomposition's grid lay 4e-7 m outside an oblique wall of its strip, and
-    # the free path between it and a point inside was "not found".
+    # Found by the Hypothesis test with angle 0.3: region_problem's graphs found
+    # no free path between two points of one strip of the rotated workspace
+    # (critical points snapped to the 1e-6 m grid lay just outside the strip,
+    # beyond the old 1e-9 m visibility tolerance; doublecover.freespace.TOL).
     cracks = generate_crack_network(WORKSPACE, density=50, distribution="uniform", rng=0)
     sc = Scenario(workspace=WORKSPACE, cracks=cracks, team=TeamParams(n_robots=3),
                   sweep_angle=0.3, name="u50-0-oblique")
