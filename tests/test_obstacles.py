@@ -364,6 +364,17 @@ def test_obstacles_leaving_no_room(tmp_path: Path, capsys) -> None:
     plan_fails(path, tmp_path, capsys, "leave no room for the robot centre")
 
 
+@pytest.mark.parametrize("depots", [[1.5, 1.5, 0.0], [[0.2, 2.8, 0.0], [1.95, 1.5, 0.0]]])
+def test_a_depot_inside_an_obstacle_or_its_clearance(tmp_path: Path, capsys,
+                                                     depots: list) -> None:
+    # The second depot stands 5 cm off the obstacle, inside the robot's clearance.
+    path = _scenario(tmp_path, obstacles=[[[1, 1], [2, 1], [2, 2], [1, 2]]],
+                     team={"n_robots": 2, "depots": depots, "return": True})
+    shared = not isinstance(depots[0], list)
+    plan_fails(path, tmp_path, capsys, "the shared depot" if shared else "depot 1",
+               "inside an obstacle", "clearance")
+
+
 def test_a_start_pose_inside_an_obstacle(tmp_path: Path, capsys) -> None:
     path = _scenario(tmp_path, obstacles=[[[1, 1], [2, 1], [2, 2], [1, 2]]],
                      team={"n_robots": 1}, start_poses=[[1.5, 1.5, 0.0]])
