@@ -1,36 +1,66 @@
-"""Per-stage planning time on the real 100-density maps (issue 2 acceptance).
+"""Planning time per stage: the real 100-density maps, and stage-by-stage scaling.
 
-Targets on this 2-core machine: planning after the map is loaded <= 1 s
-median, image -> crack network <= 3 s.  Prints the figures and writes
-``benchmarks/results/planning-<date>.md``.
+Two modes::
 
     python benchmarks/bench_planning.py [--planner g-mscc] [--repeats 5]
+    python benchmarks/bench_planning.py stages [--factors 1 2 3 4 5] [--planners hcmr lawnmower]
+                                               [--extra] [--tag NAME] [--report]
+
+The first (issue 2 acceptance) prints the median per-stage times on the four
+real 100-density maps and writes ``benchmarks/results/planning-<planner>-<date>.md``.
+Targets on this 2-core machine: planning after the map is loaded <= 1 s
+median, image -> crack network <= 3 s.
+
+``stages`` (issue 10 part 1) plans k x k mosaics of generated uniform
+density-100 paper-sized tiles (``bench scaling``'s maps, N = 3) with each
+planner, one child process per run, and prints for every stage
+(crack_graph, decomposition, graphs, routing, and the metrics that follow)
+its time and its own peak RSS (the child resets the kernel's high-water mark
+through ``/proc/self/clear_refs`` before each stage and reads ``VmHWM`` after
+it), then the exponents b of time ~ area^b and peak RSS ~ area^b fitted by
+least squares on log-log, for the whole plan and per stage.  ``--extra`` adds
+issue 11's stress maps (1,500 two-point cracks and a 33 x 33 grid of lines on
+the paper's site, ``bench_hcmr_stress.py``'s generators) and U100 (shared
+``uniform/myCrack8_100_1.png``, extraction timed apart, median of 3 plans in
+one process after a warm-up).  ``--report`` writes the JSON rows to
+``benchmarks/results/scaling-stages-<tag>-<date>.json``.  Run big sweeps under
+a memory cap: ``prlimit --as=6000000000 -- python benchmarks/bench_planning.py stages``.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
 from pathlib import Path
 
-from doublecover.bench import bench_planning, machine_info
-from doublecover.bench.data import crackmaps_dir
+import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
 MAPS = ["uniform/myCrack8_100_1.png", "uniform/myCrack8_100_2.png",
         "gaussian/Gaussian1/myCrackGauss_s10_100.mat",
         "gaussian/Gaussian2/myCrackGauss_s20_100.mat"]
+#: Stages of :func:`doublecover.pipeline.plan` timed by the ``stages`` mode, in order.
+STAGES = ("crack_graph", "decomposition", "graphs", "routing", "metrics")
+EXTRA_CASES = ("two-point-1500", "grid-33x33", "U100")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--planner", default="g-mscc")
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    args = ap.parse_args()
+# ---------------------------------------------------------------- real maps
+
+def run_real_maps(planner: str, repeats: int, out_dir: str) -> None:
+    from doublecover.bench import bench_planning, machine_info
+    from doublecover.bench.data import crackmaps_dir
+
     root = crackmaps_dir()
     rows = []
     for name in MAPS:
-        res = bench_planning(root / name, n_robots=3, planner=args.planner, repeats=args.repeats)
+        res = bench_planning(root / name, n_robots=3, planner=planner, repeats=repeats)
         med, cold = res["median_s"], res["cold_s"]
         rows.append((name, med, cold))
         print(f"{name}: extract {med['extract']:.3f} s (cold {cold['extract']:.3f}), "
@@ -39,9 +69,9 @@ def main() -> None:
                           if k not in ("extract", "after_load")))
     m = machine_info()
     today = dt.date.today().isoformat()
-    lines = [f"# Planning time, {args.planner}, 3 robots ({today})", "",
+    lines = [f"# Planning time, {planner}, 3 robots ({today})", "",
              f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']} (host {m['host']}).",
-             f"Median of {args.repeats} runs in one process; 'cold' is the first run (numba/skan "
+             f"Median of {repeats} runs in one process; 'cold' is the first run (numba/skan "
              "kernels loaded from cache, imports warm).  Maps fitted uniformly into 4.7 m x 4.5 m.",
              "Targets: after load <= 1 s median; image -> crack network <= 3 s.", "",
              "| map | extract [s] | crack graph | decomposition | graphs | routing | "
@@ -50,11 +80,225 @@ def main() -> None:
         lines.append(f"| {name} | {med['extract']:.3f} | {med['crack_graph']:.3f} | "
                      f"{med['decomposition']:.3f} | {med['graphs']:.3f} | {med['routing']:.3f} | "
                      f"{med['after_load']:.3f} | {cold['after_load']:.3f} |")
-    out = Path(args.out)
+    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / f"planning-{args.planner}-{today}.md"
+    path = out / f"planning-{planner}-{today}.md"
     path.write_text("\n".join(lines) + "\n")
     print(f"wrote {path}")
+
+
+# ---------------------------------------------------------------- stages: child
+
+def _vm_hwm() -> int:
+    """This process's peak RSS since the last reset [bytes] (Linux ``VmHWM``)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+def _reset_hwm() -> None:
+    # "5" resets the peak RSS to the current RSS (proc(5), Linux >= 4.0).
+    Path("/proc/self/clear_refs").write_text("5")
+
+
+class _StageMeter:
+    """Wraps the stage functions that :func:`doublecover.pipeline.plan` calls."""
+
+    def __init__(self) -> None:
+        self.time: dict[str, float] = {}
+        self.rss: dict[str, int] = {}
+
+    def wrap(self, stage: str, fn):
+        def timed(*args, **kwargs):
+            _reset_hwm()
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.time[stage] = self.time.get(stage, 0.0) + time.perf_counter() - t0
+                self.rss[stage] = max(self.rss.get(stage, 0), _vm_hwm())
+        return timed
+
+    def install(self, planner: str) -> None:
+        import doublecover.pipeline as pl
+
+        pl.build_crack_graph = self.wrap("crack_graph", pl.build_crack_graph)
+        pl.decompose = self.wrap("decomposition", pl.decompose)
+        pl.build_global_graphs = self.wrap("graphs", pl.build_global_graphs)
+        pl.evaluate = self.wrap("metrics", pl.evaluate)
+        run = pl.get_planner(planner)
+        pl.get_planner = lambda name: self.wrap("routing", run)  # type: ignore[assignment]
+
+
+def _case_scenario(case: str):
+    """(scenario, extraction time [s] or None, area factor) of a case name."""
+    from doublecover.bench.runner import load_map, load_map_file
+    from doublecover.scenario import PAPER_WORKSPACE
+
+    if case.startswith("x"):
+        k = int(round(np.sqrt(int(case[1:]))))
+        sc, _ = load_map(f"gen:uniform:100:0:{k}")
+        return sc, None, k * k
+    if case == "U100":
+        from doublecover.bench.data import crackmaps_dir
+
+        sc, extra = load_map_file(crackmaps_dir() / "uniform/myCrack8_100_1.png",
+                                  workspace=PAPER_WORKSPACE)
+        return sc, extra["extract"], 1
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import bench_hcmr_stress as stress
+
+    return stress._scenario(stress.STRESS_MAPS[case](), 3, case), None, 1
+
+
+def _child(case: str, planner: str) -> None:
+    """Plan one case with one planner; print its figures as one JSON line."""
+    from doublecover.pipeline import plan
+
+    # Warm-up on a tiny map: numba kernels compile (or load from their cache) outside the timing.
+    from doublecover.scenario import CrackNetwork, Scenario, TeamParams
+
+    tiny = Scenario(workspace=Scenario.rectangle(2.0, 1.5),
+                    cracks=CrackNetwork((np.array([[0.8, 0.7], [1.2, 0.8]]),)))
+    plan(tiny, planner=planner, seed=0)
+    sc, extract_s, area = _case_scenario(case)
+    sc = sc.replace(team=TeamParams(n_robots=3, alpha=sc.team.alpha))
+    base_rss = _vm_hwm()
+    meters = []
+    repeats = 4 if case == "U100" else 1  # U100: a warm-up, then the median of 3
+    result = None
+    for _ in range(repeats):
+        meter = _StageMeter()
+        import doublecover.pipeline as pl
+        saved = {n: getattr(pl, n) for n in ("build_crack_graph", "decompose",
+                                              "build_global_graphs", "evaluate", "get_planner")}
+        meter.install(planner)
+        try:
+            result = plan(sc, planner=planner, seed=0)
+        finally:
+            for n, f in saved.items():
+                setattr(pl, n, f)
+        meters.append(meter)
+    if repeats > 1:
+        meters = meters[1:]
+    times = {s: statistics.median(m.time.get(s, 0.0) for m in meters) for s in STAGES}
+    rss = {s: max(m.rss.get(s, 0) for m in meters) for s in STAGES}
+    m = result.metrics
+    print(json.dumps({
+        "case": case, "planner": planner, "area_factor": area,
+        "n_cracks": len(sc.cracks.polylines), "extract_s": extract_s,
+        "plan_s": sum(times[s] for s in STAGES if s != "metrics"),
+        "stage_s": times, "stage_peak_rss_b": rss, "base_rss_b": base_rss,
+        "peak_rss_b": max([base_rss, *rss.values()]),
+        "total_path_length_m": m["total_path_length_m"], "task_time_s": m["task_time_s"],
+        "sensor_coverage": m["sensor_coverage"], "filling_coverage": m["filling_coverage"],
+        "connection_length_m": m["connection_length_m"],
+    }))
+
+
+# ---------------------------------------------------------------- stages: parent
+
+def _run_child(case: str, planner: str, src: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, __file__, "_child", case, planner], env=env,
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        return {"case": case, "planner": planner, "error": last, "wall_s": wall}
+    row = json.loads(proc.stdout.strip().splitlines()[-1])
+    row["wall_s"] = wall
+    return row
+
+
+def fit(rows: list[dict], planner: str) -> dict[str, float]:
+    """Exponents of time and peak RSS against area, whole plan and per stage."""
+    rs = [r for r in rows if r["planner"] == planner and "error" not in r
+          and r["case"].startswith("x")]
+    out: dict[str, float] = {}
+    if len({r["area_factor"] for r in rs}) < 2:
+        return out
+    x = np.log([r["area_factor"] for r in rs])
+
+    def slope(vals: list[float]) -> float:
+        v = np.maximum(np.asarray(vals, dtype=float), 1e-6)
+        return float(np.polyfit(x, np.log(v), 1)[0])
+
+    out["time"] = slope([r["plan_s"] for r in rs])
+    out["rss"] = slope([r["peak_rss_b"] for r in rs])
+    out["rss_above_base"] = slope([max(r["peak_rss_b"] - r["base_rss_b"], 1 << 20) for r in rs])
+    for s in STAGES:
+        out[f"time_{s}"] = slope([r["stage_s"][s] for r in rs])
+    return out
+
+
+def _print_row(r: dict) -> None:
+    if "error" in r:
+        print(f"{r['case']:>15} {r['planner']:>10}: FAILED: {r['error']}", flush=True)
+        return
+    st = "  ".join(f"{s} {r['stage_s'][s]:.2f}s/{r['stage_peak_rss_b'][s] / 2**20:.0f}M"
+                   for s in STAGES)
+    ext = "" if r["extract_s"] is None else f" (+ extract {r['extract_s']:.2f}s)"
+    print(f"{r['case']:>15} {r['planner']:>10}: plan {r['plan_s']:.2f}s{ext}, "
+          f"peak RSS {r['peak_rss_b'] / 2**20:.0f} MiB (base {r['base_rss_b'] / 2**20:.0f}); "
+          f"path {r['total_path_length_m']:.2f} m, sensor {r['sensor_coverage']:.4f}, "
+          f"filling {r['filling_coverage']:.4f}\n{'':>28}{st}", flush=True)
+
+
+def run_stages(factors: list[int], planners: list[str], extra: bool, tag: str,
+               report: bool, src: Path) -> None:
+    from doublecover.bench.suites import machine_line
+
+    print(machine_line(), flush=True)
+    cases = [f"x{k * k}" for k in factors] + (list(EXTRA_CASES) if extra else [])
+    rows = []
+    for case in cases:
+        for planner in planners:
+            row = _run_child(case, planner, src)
+            rows.append(row)
+            _print_row(row)
+    fits = {pl: fit(rows, pl) for pl in planners}
+    for pl, f in fits.items():
+        if f:
+            print(f"{pl}: time ~ area^{f['time']:.2f}, peak RSS ~ area^{f['rss']:.2f} "
+                  f"(above base ~ area^{f['rss_above_base']:.2f}); stages: "
+                  + ", ".join(f"{s} {f[f'time_{s}']:.2f}" for s in STAGES))
+    if report:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        path = RESULTS / f"scaling-stages-{tag}-{dt.date.today().isoformat()}.json"
+        path.write_text(json.dumps({"machine": machine_line(), "src": str(src),
+                                    "command": " ".join(sys.argv),
+                                    "rows": rows, "fits": fits}, indent=1) + "\n")
+        print(f"wrote {path}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["_child"]:
+        _child(argv[1], argv[2])
+        return
+    if argv[:1] == ["stages"]:
+        ap = argparse.ArgumentParser(description="stage-by-stage scaling (issue 10)")
+        ap.add_argument("--factors", type=int, nargs="+", default=[1, 2, 3, 4, 5],
+                        help="mosaic sides k (area factor k^2)")
+        ap.add_argument("--planners", nargs="+", default=["hcmr", "lawnmower"])
+        ap.add_argument("--extra", action="store_true",
+                        help="also the 1,500-piece, 33 x 33 grid and U100 cases")
+        ap.add_argument("--tag", default="run", help="name of the JSON written by --report")
+        ap.add_argument("--report", action="store_true")
+        ap.add_argument("--src", type=Path, default=ROOT / "src",
+                        help="package source the children import (e.g. an older commit's src)")
+        args = ap.parse_args(argv[1:])
+        run_stages(args.factors, args.planners, args.extra, args.tag, args.report, args.src)
+        return
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--planner", default="g-mscc")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default=str(RESULTS))
+    args = ap.parse_args(argv)
+    run_real_maps(args.planner, args.repeats, args.out)
 
 
 if __name__ == "__main__":
