@@ -43,7 +43,9 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
     Each move takes one item out (joining its neighbours directly) and puts
     it between two others in its best variant there, when that shortens the
     closed chain; passes repeat until no move helps.  The variants are then
-    chosen again exactly for the new order by the caller.
+    chosen again exactly for the new order by the caller.  Each move is
+    priced against every gap at once (O(m) numpy work on arrays kept per
+    item, O(m) memory).
     """
     m = len(items)
     order = list(range(m))
@@ -51,17 +53,20 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
     starts = [np.array([v.start for v in it]) for it in items]
     ends = [np.array([v.end for v in it]) for it in items]
     inner = [np.array([v.inner for v in it]) for it in items]
+    # The chosen variant's start and end of every item (rows: item ids).
+    cur_s = np.array([starts[i][var[i]] for i in range(m)])
+    cur_e = np.array([ends[i][var[i]] for i in range(m)])
     for _ in range(OR_OPT_PASSES):
         improved = False
         for k in list(order):
             pos = order.index(k)
             prev, nxt = order[pos - 1], order[(pos + 1) % m]
-            pe, ns = ends[prev][var[prev]], starts[nxt][var[nxt]]
-            gain = (np.linalg.norm(pe - starts[k][var[k]]) + inner[k][var[k]]
-                    + np.linalg.norm(ends[k][var[k]] - ns) - np.linalg.norm(pe - ns))
-            rest = order[:pos] + order[pos + 1:]
-            a_end = np.array([ends[i][var[i]] for i in rest])
-            b_start = np.array([starts[j][var[j]] for j in rest[1:] + rest[:1]])
+            pe, ns = cur_e[prev], cur_s[nxt]
+            gain = (np.linalg.norm(pe - cur_s[k]) + inner[k][var[k]]
+                    + np.linalg.norm(cur_e[k] - ns) - np.linalg.norm(pe - ns))
+            rest = np.array(order[:pos] + order[pos + 1:])
+            a_end = cur_e[rest]
+            b_start = cur_s[np.roll(rest, -1)]
             # cost[g, v]: insert k in variant v into the gap after rest[g].
             cost = (np.linalg.norm(a_end[:, None, :] - starts[k][None, :, :], axis=2)
                     + inner[k][None, :]
@@ -69,10 +74,15 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
                     - np.linalg.norm(a_end - b_start, axis=1)[:, None])
             g, v = np.unravel_index(int(np.argmin(cost)), cost.shape)
             if cost[g, v] < gain - 1e-9:
-                order = rest[:g + 1] + [k] + rest[g + 1:]
+                rl = rest.tolist()
+                order = rl[:g + 1] + [k] + rl[g + 1:]
                 var[k] = int(v)
+                cur_s[k], cur_e[k] = starts[k][var[k]], ends[k][var[k]]
                 improved = True
         order, var, flipped = _two_opt(order, var, items, starts, ends)
+        if flipped:
+            cur_s = np.array([starts[i][var[i]] for i in range(m)])
+            cur_e = np.array([ends[i][var[i]] for i in range(m)])
         improved = improved or flipped
         if not improved:
             break
@@ -89,30 +99,67 @@ def _reverse_variant(cands: list[Variant], v: int) -> int:
     return v
 
 
-def _two_opt(order: list[int], var: list[int], items: list[list[Variant]],
-             starts: list[np.ndarray], ends: list[np.ndarray], max_moves: int = 200
-             ) -> tuple[list[int], list[int], bool]:
-    """2-opt on the cyclic item order: reverse a stretch (each item driven backwards)."""
-    m = len(order)
-    moved = False
-    for _ in range(max_moves):
-        s = np.array([starts[k][var[k]] for k in order])
-        e = np.array([ends[k][var[k]] for k in order])
-        # delta[i, j]: reverse positions i+1 .. j (i < j < m - 1 keeps position 0 fixed).
+#: Above this many items a 2-opt move is searched among neighbour pairs (same result).
+TWO_OPT_DENSE_MAX = 200
+
+
+def _best_reversal(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
+    """The 2-opt move (delta, i, j) of least delta: reverse positions i+1 .. j, i < j < m - 1.
+
+    ``delta[i, j] = |e_i - e_j| + |s_{i+1} - s_{j+1}| - old_i - old_j`` with
+    ``old_i = |e_i - s_{i+1}|``; ties go to the least (i, j).  Only a
+    negative delta matters to the caller, and it needs ``|e_i - e_j| < old_i``
+    or ``|s_{i+1} - s_{j+1}| < old_j``: above :data:`TWO_OPT_DENSE_MAX` items
+    just those pairs are priced (KD-tree ball queries), O(m log m) memory and
+    time per move instead of the O(m^2) matrix, with the same answer.
+    Returns ``(inf, -1, -1)`` when no pair is priced.
+    """
+    m = len(s)
+    s_next = np.roll(s, -1, axis=0)
+    old = np.linalg.norm(e - s_next, axis=1)
+    if m <= TWO_OPT_DENSE_MAX:
         dist_e_e = np.linalg.norm(e[:, None, :] - e[None, :, :], axis=2)
-        s_next = np.roll(s, -1, axis=0)
         dist_s_s = np.linalg.norm(s_next[:, None, :] - s_next[None, :, :], axis=2)
-        old = np.linalg.norm(e - s_next, axis=1)
         delta = dist_e_e + dist_s_s - old[:, None] - old[None, :]
         iu = np.triu_indices(m, k=1)
         valid = iu[1] < m - 1
         if not valid.any():
-            break
+            return np.inf, -1, -1
         cand = delta[iu][valid]
         best = int(np.argmin(cand))
-        if cand[best] >= -1e-9:
+        return float(cand[best]), int(iu[0][valid][best]), int(iu[1][valid][best])
+    from scipy.spatial import cKDTree
+
+    pad = 1e-9
+    pairs = []
+    for pts in (e, s_next):
+        tree = cKDTree(pts)
+        hits = tree.query_ball_point(pts, old + pad)
+        src = np.repeat(np.arange(m), [len(h) for h in hits])
+        pairs.append(np.column_stack([src, np.concatenate(hits).astype(np.int64)]))
+    ij = np.vstack(pairs)
+    ij = np.unique(np.sort(ij, axis=1), axis=0)
+    ij = ij[(ij[:, 0] < ij[:, 1]) & (ij[:, 1] < m - 1)]
+    if len(ij) == 0:
+        return np.inf, -1, -1
+    i, j = ij[:, 0], ij[:, 1]
+    delta = (np.linalg.norm(e[i] - e[j], axis=1) + np.linalg.norm(s_next[i] - s_next[j], axis=1)
+             - old[i] - old[j])
+    best = int(np.argmin(delta))  # ij is sorted by (i, j): the first least is the dense one's
+    return float(delta[best]), int(i[best]), int(j[best])
+
+
+def _two_opt(order: list[int], var: list[int], items: list[list[Variant]],
+             starts: list[np.ndarray], ends: list[np.ndarray], max_moves: int = 200
+             ) -> tuple[list[int], list[int], bool]:
+    """2-opt on the cyclic item order: reverse a stretch (each item driven backwards)."""
+    moved = False
+    for _ in range(max_moves):
+        s = np.array([starts[k][var[k]] for k in order])
+        e = np.array([ends[k][var[k]] for k in order])
+        delta, i, j = _best_reversal(s, e)
+        if not delta < -1e-9:
             break
-        i, j = int(iu[0][valid][best]), int(iu[1][valid][best])
         stretch = order[i + 1:j + 1][::-1]
         for k in stretch:
             var[k] = _reverse_variant(items[k], var[k])
