@@ -6,6 +6,8 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from doublecover.graphs import euclidean_matching
 from doublecover.pipeline import plan, prepare
@@ -73,3 +75,76 @@ def test_cracks_that_leave_nothing_to_explore() -> None:
     assert p.metrics["filling_coverage"] >= 0.999
     served = sum(s.length for r in p.robots for s in r.segments if s.mode is Mode.SERVICE)
     assert served == pytest.approx(p.metrics["service_length_m"])
+
+
+# --------------------------------------------------------------------------
+# near-linear kernels: the component tree and the sparse matching stay exact
+
+
+def _brute_component_tree_weight(g: nx.MultiGraph) -> float:
+    """Minimum spanning tree over components, weighted by their least vertex distance."""
+    comps = [sorted(c) for c in nx.connected_components(g)]
+    pos = [np.array([g.nodes[n]["pos"] for n in c]) for c in comps]
+    tree = nx.Graph()
+    for i in range(len(comps)):
+        for j in range(i + 1, len(comps)):
+            d = np.linalg.norm(pos[i][:, None, :] - pos[j][None, :, :], axis=2)
+            tree.add_edge(i, j, weight=float(d.min()))
+    return float(sum(d["weight"] for _, _, d in nx.minimum_spanning_edges(tree, data=True)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 70),
+       layout=st.sampled_from(["uniform", "lattice", "collinear", "duplicates"]))
+def test_component_tree_is_a_minimum_spanning_tree_over_components(seed, n, layout) -> None:
+    from shapely.geometry import box
+
+    from doublecover.graphs import _connect_components
+
+    rng = np.random.default_rng(seed)
+    if layout == "uniform":
+        pts = rng.uniform(0, 10, (n, 2))
+    elif layout == "lattice":  # many equal distances and cocircular points
+        pts = rng.integers(0, 5, (n, 2)).astype(float)
+    elif layout == "collinear":  # no Delaunay triangulation
+        pts = np.column_stack([rng.uniform(0, 10, n), np.full(n, 2.0)])
+    else:
+        pts = rng.uniform(0, 10, (max(1, n // 3), 2))[rng.integers(0, max(1, n // 3), n)]
+    g = nx.MultiGraph()
+    for i, p in enumerate(pts):
+        g.add_node(i, pos=p)
+    for i in range(n):
+        if rng.random() < 0.4:
+            j = int(rng.integers(0, n))
+            if j != i:
+                g.add_edge(i, j)
+    if nx.number_connected_components(g) < 2:
+        return
+    bridges = _connect_components(g, box(-1, -1, 11, 11))
+    joined = nx.MultiGraph(g)
+    joined.add_edges_from((u, v) for u, v, _ in bridges)
+    assert nx.is_connected(joined)
+    assert len(bridges) == nx.number_connected_components(g) - 1
+    got = sum(float(np.linalg.norm(pts[u] - pts[v])) for u, v, _ in bridges)
+    assert got == pytest.approx(_brute_component_tree_weight(g), rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_sparse_matching_of_many_points_is_perfect_and_no_worse_than_networkx(seed) -> None:
+    """Beyond EXACT_MATCHING_MAX the sparse blossom matches the k-NN graph at least as well."""
+    from doublecover.graphs import MATCHING_NEIGHBOURS
+
+    rng = np.random.default_rng(100 + seed)
+    pts = rng.uniform(0, 10, (2 * int(rng.integers(60, 110)), 2))
+    sparse = euclidean_matching(pts, exact_max=0)
+    assert sorted(i for p in sparse for i in p) == list(range(len(pts)))
+    # networkx's blossom on the same candidate graph (each point's nearest neighbours).
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(pts).query(pts, k=MATCHING_NEIGHBOURS + 1)
+    g = nx.Graph()
+    for i in range(len(pts)):
+        for d, j in zip(dist[i, 1:], idx[i, 1:], strict=True):
+            g.add_edge(i, int(j), weight=float(d))
+    ref = nx.min_weight_matching(g, weight="weight")
+    assert weight(pts, sparse) <= weight(pts, list(ref)) * (1 + 1e-9)
