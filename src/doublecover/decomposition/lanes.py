@@ -367,18 +367,35 @@ def _sorted(lanes: Sequence[np.ndarray]) -> Lanes:
     return tuple(sorted(lanes, key=lambda ln: (float(ln[0, 0]), float(ln[0, 1]))))
 
 
+#: Most lanes whose layout score orders them as the polish would (an O(n^2) matrix);
+#: beyond, the moves are those of the left-to-right boustrophedon order.
+SCORE_ORDER_MAX = 200
+
+
+def _sweep_moves(lanes: Sequence[np.ndarray]) -> float:
+    """Moves of the open path driving the lanes left to right, alternately up and down."""
+    ls = sorted(lanes, key=lambda ln: (float(ln[0, 0]), float(ln[0, 1])))
+    st = np.array([ln[0] if k % 2 == 0 else ln[1] for k, ln in enumerate(ls)])
+    en = np.array([ln[1] if k % 2 == 0 else ln[0] for k, ln in enumerate(ls)])
+    return float(np.linalg.norm(en[:-1] - st[1:], axis=1).sum())
+
+
 def _layout_score(lane_sets: Sequence[Lanes]) -> float:
     """Lane length plus the moves of the shortest open path through all lanes.
 
     The path is found as the planners' polish orders pieces
     (:func:`doublecover.routing.ordering.order_ends`): a layout whose lanes
     can be driven in a short order wins, not only one with short lanes.
+    Beyond :data:`SCORE_ORDER_MAX` lanes (large sites) the moves are those of
+    the boustrophedon order (:func:`_sweep_moves`), O(n log n).
     """
     from doublecover.routing.ordering import order_ends
 
     lanes = [ln for ls in lane_sets for ln in ls]
     if not lanes:
         return 0.0
+    if len(lanes) > SCORE_ORDER_MAX:
+        return _sweep_moves(lanes) + sum(lane_length(ln) for ln in lanes)
     ends = np.array([p for ln in lanes for p in (ln[0], ln[1])])
     D = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
     order, rev = order_ends(D)
