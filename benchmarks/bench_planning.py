@@ -253,12 +253,15 @@ def run_stages(factors: list[int], planners: list[str], extra: bool, tag: str,
 
     print(machine_line(), flush=True)
     cases = [f"x{k * k}" for k in factors] + (list(EXTRA_CASES) if extra else [])
-    rows = []
+    path = RESULTS / f"scaling-stages-{tag}-{dt.date.today().isoformat()}.json"
+    rows: list[dict] = []
     for case in cases:
         for planner in planners:
             row = _run_child(case, planner, src)
             rows.append(row)
             _print_row(row)
+            if report:  # after every run: an interrupted sweep keeps its rows
+                _write_json(path, rows, planners, src)
     fits = {pl: fit(rows, pl) for pl in planners}
     for pl, f in fits.items():
         if f:
@@ -266,12 +269,17 @@ def run_stages(factors: list[int], planners: list[str], extra: bool, tag: str,
                   f"(above base ~ area^{f['rss_above_base']:.2f}); stages: "
                   + ", ".join(f"{s} {f[f'time_{s}']:.2f}" for s in STAGES))
     if report:
-        RESULTS.mkdir(parents=True, exist_ok=True)
-        path = RESULTS / f"scaling-stages-{tag}-{dt.date.today().isoformat()}.json"
-        path.write_text(json.dumps({"machine": machine_line(), "src": str(src),
-                                    "command": " ".join(sys.argv),
-                                    "rows": rows, "fits": fits}, indent=1) + "\n")
         print(f"wrote {path}")
+
+
+def _write_json(path: Path, rows: list[dict], planners: list[str], src: Path) -> None:
+    from doublecover.bench.suites import machine_line
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    fits = {pl: fit(rows, pl) for pl in planners}
+    path.write_text(json.dumps({"machine": machine_line(), "src": str(src),
+                                "command": " ".join(sys.argv), "rows": rows, "fits": fits},
+                               indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -281,7 +289,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     if argv[:1] == ["stages"]:
         ap = argparse.ArgumentParser(description="stage-by-stage scaling (issue 10)")
-        ap.add_argument("--factors", type=int, nargs="+", default=[1, 2, 3, 4, 5],
+        ap.add_argument("--factors", type=int, nargs="*", default=[1, 2, 3, 4, 5],
                         help="mosaic sides k (area factor k^2)")
         ap.add_argument("--planners", nargs="+", default=["hcmr", "lawnmower"])
         ap.add_argument("--extra", action="store_true",

@@ -13,6 +13,7 @@ this module only holds the value types and their JSON form.
 from __future__ import annotations
 
 import enum
+import functools
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -65,9 +66,10 @@ class Segment:
         if self.crack is not None:
             object.__setattr__(self, "crack", np.asarray(self.crack, dtype=float))
 
-    @property
+    @functools.cached_property
     def length(self) -> float:
-        """Arc length of the robot-centre path [m]."""
+        """Arc length of the robot-centre path [m] (computed once: the polish and the
+        split ask for it tens of thousands of times)."""
         return float(np.linalg.norm(np.diff(self.xy, axis=0), axis=1).sum())
 
     def speed(self, robot: RobotParams) -> float:

@@ -367,9 +367,10 @@ def _sorted(lanes: Sequence[np.ndarray]) -> Lanes:
     return tuple(sorted(lanes, key=lambda ln: (float(ln[0, 0]), float(ln[0, 1]))))
 
 
-#: Most lanes whose layout score orders them as the polish would (an O(n^2) matrix);
+#: Most lanes whose layout score orders them as the polish would (an O(n^2) matrix, as
+#: the polish's own MAX_WORKS bound);
 #: beyond, the moves are those of the left-to-right boustrophedon order.
-SCORE_ORDER_MAX = 200
+SCORE_ORDER_MAX = 1500
 
 
 def _sweep_moves(lanes: Sequence[np.ndarray]) -> float:

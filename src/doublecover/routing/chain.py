@@ -7,6 +7,7 @@ split (:mod:`doublecover.routing.split`) cuts into robot paths.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -70,7 +71,7 @@ class Variant:
     works: tuple[Segment, ...]
     hops: tuple[Segment, ...]  # len(works) - 1 hops inside the item
 
-    @property
+    @functools.cached_property
     def inner(self) -> float:
         """Length of the hops inside the item [m]; the works are alike in every variant."""
         return float(sum(h.length for h in self.hops))
