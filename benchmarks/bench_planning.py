@@ -107,16 +107,18 @@ class _StageMeter:
 
     def __init__(self) -> None:
         self.time: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}  # process CPU time: the figure a loaded machine keeps
         self.rss: dict[str, int] = {}
 
     def wrap(self, stage: str, fn):
         def timed(*args, **kwargs):
             _reset_hwm()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 return fn(*args, **kwargs)
             finally:
                 self.time[stage] = self.time.get(stage, 0.0) + time.perf_counter() - t0
+                self.cpu[stage] = self.cpu.get(stage, 0.0) + time.process_time() - c0
                 self.rss[stage] = max(self.rss.get(stage, 0), _vm_hwm())
         return timed
 
@@ -183,13 +185,16 @@ def _child(case: str, planner: str) -> None:
     if repeats > 1:
         meters = meters[1:]
     times = {s: statistics.median(m.time.get(s, 0.0) for m in meters) for s in STAGES}
+    cpu = {s: statistics.median(m.cpu.get(s, 0.0) for m in meters) for s in STAGES}
     rss = {s: max(m.rss.get(s, 0) for m in meters) for s in STAGES}
     m = result.metrics
     print(json.dumps({
         "case": case, "planner": planner, "area_factor": area,
         "n_cracks": len(sc.cracks.polylines), "extract_s": extract_s,
         "plan_s": sum(times[s] for s in STAGES if s != "metrics"),
-        "stage_s": times, "stage_peak_rss_b": rss, "base_rss_b": base_rss,
+        "stage_s": times, "stage_cpu_s": cpu,
+        "plan_cpu_s": sum(cpu[s] for s in STAGES if s != "metrics"),
+        "stage_peak_rss_b": rss, "base_rss_b": base_rss,
         "peak_rss_b": max([base_rss, *rss.values()]),
         "total_path_length_m": m["total_path_length_m"], "task_time_s": m["task_time_s"],
         "sensor_coverage": m["sensor_coverage"], "filling_coverage": m["filling_coverage"],
@@ -241,7 +246,8 @@ def _print_row(r: dict) -> None:
     st = "  ".join(f"{s} {r['stage_s'][s]:.2f}s/{r['stage_peak_rss_b'][s] / 2**20:.0f}M"
                    for s in STAGES)
     ext = "" if r["extract_s"] is None else f" (+ extract {r['extract_s']:.2f}s)"
-    print(f"{r['case']:>15} {r['planner']:>10}: plan {r['plan_s']:.2f}s{ext}, "
+    cpu = f" (CPU {r['plan_cpu_s']:.2f}s)" if "plan_cpu_s" in r else ""
+    print(f"{r['case']:>15} {r['planner']:>10}: plan {r['plan_s']:.2f}s{cpu}{ext}, "
           f"peak RSS {r['peak_rss_b'] / 2**20:.0f} MiB (base {r['base_rss_b'] / 2**20:.0f}); "
           f"path {r['total_path_length_m']:.2f} m, sensor {r['sensor_coverage']:.4f}, "
           f"filling {r['filling_coverage']:.4f}\n{'':>28}{st}", flush=True)
