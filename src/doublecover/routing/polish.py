@@ -110,31 +110,27 @@ def _best_reversal(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
     ``old_i = |e_i - s_{i+1}|``; ties go to the least (i, j).  Only a
     negative delta matters to the caller, and it needs ``|e_i - e_j| < old_i``
     or ``|s_{i+1} - s_{j+1}| < old_j``: above :data:`TWO_OPT_DENSE_MAX` items
-    just those pairs are priced (KD-tree ball queries), O(m log m) memory and
-    time per move instead of the O(m^2) matrix, with the same answer.
+    just those pairs are priced (KD-tree ball queries) when they are few
+    (short joints, the usual case), otherwise the matrix is priced in row
+    blocks; either way O(m) memory per move and the same answer.
     Returns ``(inf, -1, -1)`` when no pair is priced.
     """
     m = len(s)
     s_next = np.roll(s, -1, axis=0)
     old = np.linalg.norm(e - s_next, axis=1)
     if m <= TWO_OPT_DENSE_MAX:
-        dist_e_e = np.linalg.norm(e[:, None, :] - e[None, :, :], axis=2)
-        dist_s_s = np.linalg.norm(s_next[:, None, :] - s_next[None, :, :], axis=2)
-        delta = dist_e_e + dist_s_s - old[:, None] - old[None, :]
-        iu = np.triu_indices(m, k=1)
-        valid = iu[1] < m - 1
-        if not valid.any():
-            return np.inf, -1, -1
-        cand = delta[iu][valid]
-        best = int(np.argmin(cand))
-        return float(cand[best]), int(iu[0][valid][best]), int(iu[1][valid][best])
+        return _dense_reversal(s_next, e, old, m)
     from scipy.spatial import cKDTree
 
-    pad = 1e-9
+    radius = old + 1e-9
+    trees = [cKDTree(e), cKDTree(s_next)]
+    counts = sum(int(t.query_ball_point(t.data, radius, return_length=True).sum())
+                 for t in trees)
+    if counts > BALL_PAIRS_PER_ITEM * m:  # long joints: the balls hold most items
+        return _dense_reversal(s_next, e, old, m)
     pairs = []
-    for pts in (e, s_next):
-        tree = cKDTree(pts)
-        hits = tree.query_ball_point(pts, old + pad)
+    for t in trees:
+        hits = t.query_ball_point(t.data, radius)
         src = np.repeat(np.arange(m), [len(h) for h in hits])
         pairs.append(np.column_stack([src, np.concatenate(hits).astype(np.int64)]))
     ij = np.vstack(pairs)
@@ -147,6 +143,31 @@ def _best_reversal(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
              - old[i] - old[j])
     best = int(np.argmin(delta))  # ij is sorted by (i, j): the first least is the dense one's
     return float(delta[best]), int(i[best]), int(j[best])
+
+
+#: Ball pairs per item above which the 2-opt prices the dense matrix (in row blocks) instead.
+BALL_PAIRS_PER_ITEM = 48
+#: Rows of the 2-opt matrix priced at once (bounds its memory to O(rows x m)).
+TWO_OPT_BLOCK = 256
+
+
+def _dense_reversal(s_next: np.ndarray, e: np.ndarray, old: np.ndarray, m: int
+                    ) -> tuple[float, int, int]:
+    """:func:`_best_reversal` over every pair, ``TWO_OPT_BLOCK`` rows at a time."""
+    best: tuple[float, int, int] = (np.inf, -1, -1)
+    cols = np.arange(m)
+    for lo in range(0, max(m - 2, 0), TWO_OPT_BLOCK):
+        rows = np.arange(lo, min(lo + TWO_OPT_BLOCK, m - 2))
+        delta = (np.linalg.norm(e[rows, None, :] - e[None, :, :], axis=2)
+                 + np.linalg.norm(s_next[rows, None, :] - s_next[None, :, :], axis=2)
+                 - old[rows, None] - old[None, :])
+        # Valid pairs: i < j < m - 1.
+        delta[(cols[None, :] <= rows[:, None]) | (cols[None, :] >= m - 1)] = np.inf
+        k = int(np.argmin(delta))
+        r, c = divmod(k, m)
+        if delta[r, c] < best[0]:
+            best = (float(delta[r, c]), int(rows[r]), int(c))
+    return best
 
 
 def _two_opt(order: list[int], var: list[int], items: list[list[Variant]],
