@@ -15,7 +15,8 @@ anything it covers:
 - :func:`polish_open`, the same on one robot's open path after the split.
 
 Both are deterministic.  Beyond :data:`MAX_WORKS` pieces the work-level
-search is skipped (its moves are priced on n x n matrices).
+search is skipped (its moves are priced on n x n matrices), beyond
+:data:`MAX_ITEMS` items the item-level one.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ from doublecover.trajectory import Mode, Segment
 
 #: Most works (lanes and crack edges) the work-level polish takes on.
 MAX_WORKS = 1500
+#: Most items (cells and crack edges) the item-level or-opt takes on: its passes are O(m^2)
+#: (1,675 items of 1,500 separate cracks: 40 s of a 62 s plan; skipped, 22 s and 0.45 % longer).
+MAX_ITEMS = 1500
 
 #: Passes of the or-opt polish over the items of a realised tour.
 OR_OPT_PASSES = 6

@@ -41,7 +41,7 @@ from doublecover.routing.chain import (
     Tour,
 )
 from doublecover.routing.chain import Variant as _Variant
-from doublecover.routing.polish import or_opt_items, polish_works
+from doublecover.routing.polish import MAX_ITEMS, or_opt_items, polish_works
 from doublecover.trajectory import Mode, Segment
 
 
@@ -179,7 +179,7 @@ def _realise_groups(groups: list[list[tuple[int, tuple[int, int], dict]]], trans
         i = int(np.searchsorted(position, t)) - 1  # -1: before the first item, i.e. the last gap
         transit_after[i] = True
     choice = _best_variants(items)
-    if polish and len(items) > 3:
+    if polish and 3 < len(items) <= MAX_ITEMS:
         order = or_opt_items(items, choice)
         if order != list(range(len(items))):
             succ = {k: order[(i + 1) % len(order)] for i, k in enumerate(order)}
