@@ -190,23 +190,26 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
 
 
 def write_plan_outputs(plan: Any, files: dict[str, Path]) -> None:
-    """plan.json, metrics.json, plan.png and plan.geojson."""
+    """plan.json, metrics.json, plan.png, plan.geojson and schedule.csv."""
     from doublecover.plotting.plan import save_plan_figure
+    from doublecover.schedule import sample_schedule
 
     _write_text(files["plan.json"], plan.to_json())
+    _write_text(files["schedule.csv"], sample_schedule(plan).to_csv())
     _write_text(files["metrics.json"], _json_text(plan.metrics))
     _write_text(files["plan.geojson"], _json_text(plan.to_geojson()))
     save_plan_figure(plan, files["plan.png"])
 
 
-PLAN_FILES = ("plan.json", "metrics.json", "plan.png", "plan.geojson")
+PLAN_FILES = ("plan.json", "metrics.json", "plan.png", "plan.geojson", "schedule.csv")
 
 
 def _summary(m: dict[str, Any]) -> str:
     return (f"{m['planner']}: N = {m['n_robots']}, path {m['total_path_length_m']:.2f} m "
             f"(>= {m['lower_bound_path_m']:.2f}), task time {m['task_time_s']:.1f} s "
             f"(>= {m['lower_bound_time_s']:.1f}), sensor coverage {m['sensor_coverage']:.4f}, "
-            f"filling coverage {m['filling_coverage']:.4f}, conflicts {m['conflicts']}, "
+            f"filling coverage {m['filling_coverage']:.4f}, conflicts {m['conflicts']} "
+            f"(timed {m.get('conflicts_timed', 0)}, waiting {m.get('waiting_s', 0.0):.1f} s), "
             f"planned in {m['planning_time_s']:.2f} s")
 
 
@@ -220,11 +223,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                 scale=args.scale, config=args.config,
                                 sweep_angle=None if auto else args.sweep_angle)
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
+    deconflict = False if args.no_deconflict else None
     if auto:
         result = plan_auto_angle(sc, planner=args.planner, seed=args.seed,
-                                 extra_timings=timings)
+                                 extra_timings=timings, deconflict=deconflict)
     else:
-        result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings)
+        result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings,
+                      deconflict=deconflict)
     with _writing_into(Path(args.out)):
         write_plan_outputs(result, files)
     print(_summary(result.metrics))
@@ -363,6 +368,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="direction of the sweep lanes [deg] (default: 0, lanes along y); "
                          "'auto': the best of 0, 90 deg and the site's and cracks' principal "
                          "directions, each ranked by a quick g-mscc plan")
+    sp.add_argument("--no-deconflict", action="store_true",
+                    help="keep the plan's timing: no waits that keep robots apart "
+                         "(default: deconflict when N > 1)")
     common_plan(sp, None)
     sp.set_defaults(func=cmd_plan)
 

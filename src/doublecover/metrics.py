@@ -13,6 +13,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString
 
+from doublecover.schedule import schedule_safety_distance, timed_conflicts
 from doublecover.trajectory import Mode, Plan, RobotPath
 
 #: Resolution at which crack length is sampled for filling coverage [m].
@@ -86,11 +87,14 @@ def count_crossings(a: np.ndarray, b: np.ndarray) -> int:
 
 
 def conflicts(robots: tuple[RobotPath, ...], *, modes: tuple[Mode, ...] | None = None) -> int:
-    """Crossings between different robots' paths (only segments of ``modes`` if given)."""
+    """Crossings between different robots' paths (only segments of ``modes`` if given).
+
+    Waits (zero length) add no geometry.
+    """
     def parts(p: RobotPath) -> list[np.ndarray]:
         if modes is None:
             return [p.xy()] if p.segments else []
-        return [s.xy for s in p.segments if s.mode in modes]
+        return [s.xy for s in p.segments if s.mode in modes and s.mode is not Mode.WAIT]
 
     pieces = [parts(p) for p in robots]
     total = 0
@@ -103,8 +107,15 @@ def conflicts(robots: tuple[RobotPath, ...], *, modes: tuple[Mode, ...] | None =
 
 
 def evaluate(plan: Plan, *, service_length: float, free_area: float,
-             timings: Mapping[str, float] | None = None) -> dict[str, Any]:
+             timings: Mapping[str, float] | None = None,
+             safety_distance: float | None = None) -> dict[str, Any]:
     """The ``metrics.json`` body of a plan.
+
+    Times include waits (a robot's time is its nominal finishing time);
+    ``conflicts_timed`` counts close approaches in nominal time (two robots
+    closer than the safety distance at the same time, see
+    :func:`doublecover.schedule.timed_conflicts`) and ``waiting_s`` the
+    plan's total waiting.
 
     Parameters
     ----------
@@ -115,6 +126,8 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
         Area of A_w [m^2].
     timings : mapping of str to float, optional
         Planning time per stage [s].
+    safety_distance : float, optional
+        Of ``conflicts_timed`` [m]; default the simulator's for the robot.
     """
     sc = plan.scenario
     robot = sc.robot
@@ -140,6 +153,10 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
         "filling_coverage": filling_coverage(plan.robots, sc.cracks.geometry(), robot.a),
         "conflicts": conflicts(plan.robots),
         "conflicts_exploration": conflicts(plan.robots, modes=(Mode.EXPLORE,)),
+        "conflicts_timed": len(timed_conflicts(
+            plan.robots, robot, distance=(schedule_safety_distance(robot)
+                                          if safety_distance is None else safety_distance))),
+        "waiting_s": float(sum(p.waiting for p in plan.robots)),
         "connection_length_m": float(plan.connection_length),
         # Lanes and hops driven in exploration mode, against the ideal sweep
         # of A_w, area / 2r (no overlap, no turns).
@@ -156,7 +173,7 @@ def evaluate(plan: Plan, *, service_length: float, free_area: float,
         "planning_time_by_stage": stage_times,
         "robots": [
             {"robot": i, "path_length_m": float(lengths[i]), "time_s": float(times[i]),
-             "length_by_mode_m": by_mode[i]}
+             "waiting_s": plan.robots[i].waiting, "length_by_mode_m": by_mode[i]}
             for i in range(len(plan.robots))
         ],
     }

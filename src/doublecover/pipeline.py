@@ -1,7 +1,8 @@
 """The one function that knows the order of the stages: :func:`plan`.
 
 scenario -> crack graph G_c -> regions and decomposition (G_w) -> G_aug /
-G_sim -> planner (tours, realisation, split) -> metrics.  A non-zero sweep
+G_sim -> planner (tours, realisation, split) -> timed schedule (waits that
+deconflict the robots, :mod:`doublecover.schedule`) -> metrics.  A non-zero sweep
 angle rotates the scenario so that every stage sweeps along x, and rotates
 the trajectories back at the end.
 """
@@ -23,7 +24,9 @@ from doublecover.graphs import build_global_graphs
 from doublecover.metrics import evaluate
 from doublecover.routing import Conditions, PlanningProblem, get_planner
 from doublecover.scenario import Scenario
-from doublecover.trajectory import Plan, RobotPath, Segment
+from doublecover.schedule import ScheduleSettings
+from doublecover.schedule import deconflict as deconflict_paths
+from doublecover.trajectory import Plan, RobotPath
 
 
 def _rotation(angle: float) -> np.ndarray:
@@ -53,7 +56,7 @@ def _rotate_paths(robots: tuple[RobotPath, ...], angle: float) -> tuple[RobotPat
         return robots
     R = _rotation(angle)
     return tuple(RobotPath(tuple(
-        Segment(s.mode, s.xy @ R.T, None if s.crack is None else s.crack @ R.T, s.edge)
+        dataclasses.replace(s, xy=s.xy @ R.T, crack=None if s.crack is None else s.crack @ R.T)
         for s in p.segments)) for p in robots)
 
 
@@ -137,7 +140,7 @@ def candidate_sweep_angles(scenario: Scenario) -> list[float]:
 
 def plan_auto_angle(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
                     extra_timings: Mapping[str, float] | None = None,
-                    rank_with: str | None = "g-mscc") -> Plan:
+                    rank_with: str | None = "g-mscc", deconflict: bool | None = None) -> Plan:
     """:func:`plan` at the best of :func:`candidate_sweep_angles`.
 
     Each candidate angle is prepared and planned with ``rank_with`` (a fast
@@ -154,13 +157,13 @@ def plan_auto_angle(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     for angle in candidate_sweep_angles(scenario):
         sc = scenario.replace(sweep_angle=angle)
         prep = prepare(sc)
-        trial = plan(sc, planner=ranker, seed=seed, prepared=prep)
+        trial = plan(sc, planner=ranker, seed=seed, prepared=prep, deconflict=False)
         tried[angle] = (_objective(trial), prep)
     best = min(tried, key=lambda a: (tried[a][0], a))
     search = time.perf_counter() - t0
     out = plan(scenario.replace(sweep_angle=best), planner=planner, seed=seed,
                extra_timings={**dict(extra_timings or {}), "sweep_angle": search},
-               prepared=tried[best][1])
+               prepared=tried[best][1], deconflict=deconflict)
     info = {**out.info, "sweep_angle_deg": math.degrees(best),
             "sweep_angle_objectives_m": {f"{math.degrees(a):.1f}": round(v, 3)
                                          for a, (v, _) in tried.items()}}
@@ -174,7 +177,8 @@ def _objective(p: Plan) -> float:
 
 def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
          extra_timings: Mapping[str, float] | None = None,
-         prepared: Prepared | None = None) -> Plan:
+         prepared: Prepared | None = None, deconflict: bool | None = None,
+         schedule: ScheduleSettings | None = None) -> Plan:
     """Plan a double-coverage mission.
 
     Parameters
@@ -189,6 +193,12 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
         from an image), added to ``planning_time_by_stage``.
     prepared : Prepared, optional
         Reuse stages 2-6 from :func:`prepare` (benchmarks comparing planners).
+    deconflict : bool, optional
+        Insert waits so that no two robots come closer than the safety
+        distance in nominal time (:func:`doublecover.schedule.deconflict`);
+        default: on for more than one robot.  The report is ``info["deconfliction"]``.
+    schedule : ScheduleSettings, optional
+        Sampling step, safety distance and margin of the deconfliction.
 
     Returns
     -------
@@ -203,9 +213,15 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     t1 = time.perf_counter()
     timings = {**dict(extra_timings or {}), **prep.timings, "routing": t1 - t0}
     robots = _rotate_paths(result.robots, scenario.sweep_angle)
+    info = dict(result.info)
+    if deconflict if deconflict is not None else scenario.team.n_robots > 1:
+        robots, report = deconflict_paths(robots, scenario.robot, settings=schedule)
+        timings["schedule"] = time.perf_counter() - t1
+        info["deconfliction"] = report.to_dict()
     out = Plan(planner=planner, scenario=scenario, robots=robots,
                connection_length=result.connection_length, timings=timings,
-               info=result.info, seed=seed)
+               info=info, seed=seed)
     metrics = evaluate(out, service_length=problem.crack_graph.service_length,
-                       free_area=float(problem.decomposition.free.area), timings=timings)
+                       free_area=float(problem.decomposition.free.area), timings=timings,
+                       safety_distance=None if schedule is None else schedule.safety_distance)
     return out.with_metrics(metrics)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import enum
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +34,7 @@ class Mode(enum.StrEnum):
     EXPLORE = "explore"
     SERVICE = "service"
     TRANSIT = "transit"
+    WAIT = "wait"
 
 
 @dataclass(frozen=True)
@@ -49,12 +51,22 @@ class Segment:
         oriented like ``xy``; None otherwise.
     edge : int or None
         Id of the G_sim edge the segment realises (None for connections).
+    wait : float
+        Duration of a ``wait`` segment [s] (its ``xy`` is one point repeated);
+        0 for every other mode.
+
+    Examples
+    --------
+    >>> w = Segment.waiting((1.0, 2.0), 4.5)
+    >>> w.mode.value, w.length, w.duration(RobotParams())
+    ('wait', 0.0, 4.5)
     """
 
     mode: Mode
     xy: np.ndarray
     crack: np.ndarray | None = None
     edge: int | None = None
+    wait: float = 0.0
 
     def __post_init__(self) -> None:
         xy = np.asarray(self.xy, dtype=float)
@@ -64,6 +76,21 @@ class Segment:
         object.__setattr__(self, "mode", Mode(self.mode))
         if self.crack is not None:
             object.__setattr__(self, "crack", np.asarray(self.crack, dtype=float))
+        wait = float(self.wait)
+        if self.mode is Mode.WAIT:
+            if not (math.isfinite(wait) and wait >= 0):
+                raise ValueError(f"a wait lasts a non-negative number of seconds, got {wait}")
+            if np.ptp(xy, axis=0).max() > 0:
+                raise ValueError("a wait segment stands at one point (its xy repeats it)")
+        elif wait != 0.0:
+            raise ValueError(f"only a wait segment has a wait duration, not {self.mode.value}")
+        object.__setattr__(self, "wait", wait)
+
+    @classmethod
+    def waiting(cls, point: Any, duration: float) -> Segment:
+        """A wait of ``duration`` [s] at ``point`` (2,) [m]."""
+        p = np.asarray(point, dtype=float).reshape(2)
+        return cls(Mode.WAIT, np.vstack([p, p]), wait=duration)
 
     @property
     def length(self) -> float:
@@ -71,32 +98,44 @@ class Segment:
         return float(np.linalg.norm(np.diff(self.xy, axis=0), axis=1).sum())
 
     def speed(self, robot: RobotParams) -> float:
-        """Nominal speed of this segment [m/s]."""
+        """Nominal speed of this segment [m/s] (0 for a wait)."""
+        if self.mode is Mode.WAIT:
+            return 0.0
         return robot.v_s if self.mode is Mode.SERVICE else robot.v_e
 
     def duration(self, robot: RobotParams) -> float:
-        """Nominal time to drive the segment [s]."""
+        """Nominal time to drive the segment, or the wait's duration [s]."""
+        if self.mode is Mode.WAIT:
+            return self.wait
         return self.length / self.speed(robot)
 
     def reversed(self) -> Segment:
         """The same segment driven the other way."""
         return Segment(self.mode, self.xy[::-1], None if self.crack is None else self.crack[::-1],
-                       self.edge)
+                       self.edge, self.wait)
 
-    def to_dict(self, robot: RobotParams) -> dict[str, Any]:
+    def to_dict(self, robot: RobotParams, t0: float = 0.0) -> dict[str, Any]:
+        """The plan.json form; ``t0`` is the nominal start time [s] (``t1`` follows)."""
         return {
             "mode": self.mode.value,
             "speed": self.speed(robot),
             "edge": self.edge,
             "xy": np.round(self.xy, 9).tolist(),
             "crack": None if self.crack is None else np.round(self.crack, 9).tolist(),
+            "t0": float(t0),
+            "t1": float(t0 + self.duration(robot)),
         }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Segment:
-        return cls(Mode(data["mode"]), np.asarray(data["xy"], float),
+        """Read :meth:`to_dict`'s form; a wait needs ``t0`` and ``t1`` (its duration)."""
+        mode = Mode(data["mode"])
+        wait = 0.0
+        if mode is Mode.WAIT:
+            wait = float(data["t1"]) - float(data["t0"])
+        return cls(mode, np.asarray(data["xy"], float),
                    None if data.get("crack") is None else np.asarray(data["crack"], float),
-                   data.get("edge"))
+                   data.get("edge"), wait)
 
 
 @dataclass(frozen=True)
@@ -117,8 +156,17 @@ class RobotPath:
         return float(sum(s.length for s in self.segments))
 
     def duration(self, robot: RobotParams) -> float:
-        """Finishing time at nominal speeds [s]."""
+        """Finishing time at nominal speeds, waits included [s]."""
         return float(sum(s.duration(robot) for s in self.segments))
+
+    def timestamps(self, robot: RobotParams) -> np.ndarray:
+        """Nominal time at each segment boundary, (S + 1,) [s], starting at 0."""
+        return np.concatenate([[0.0], np.cumsum([s.duration(robot) for s in self.segments])])
+
+    @property
+    def waiting(self) -> float:
+        """Total time spent in wait segments [s]."""
+        return float(sum(s.wait for s in self.segments))
 
     def xy(self) -> np.ndarray:
         """The whole robot-centre polyline, (K, 2) [m]."""
@@ -185,7 +233,8 @@ class Plan:
                     "robot": i,
                     "path_length_m": p.length,
                     "time_s": p.duration(robot),
-                    "segments": [s.to_dict(robot) for s in p.segments],
+                    "segments": [s.to_dict(robot, t0)
+                                 for s, t0 in zip(p.segments, p.timestamps(robot), strict=False)],
                 }
                 for i, p in enumerate(self.robots)
             ],
