@@ -7,7 +7,12 @@ Per robot, the plan's segments become tasks (paper Algorithm 3):
   turns the body toward the entry heading of the next filling component;
 * each **CLUSTEREDGES** component is entered with ALIGNMPC (nozzle off) and
   then serviced with FOLLOWMPC (nozzle on), the nozzle reference advancing
-  along the crack at ``v_s``; an edge is complete at ``s >= 1 - delta``.
+  along the crack at ``v_s``; an edge is complete at ``s >= 1 - delta``;
+* a **wait** segment holds the robot where it is until the wait's nominal
+  end time (a robot that is late already goes straight on).
+
+:meth:`Agent.progress` maps the control state back to the plan's nominal
+time, for the simulator's progress gates (:mod:`doublecover.schedule.gates`).
 
 :meth:`Agent.propose` computes the controller's twist for the next step
 without moving the robot; the simulator's avoidance may change it, then
@@ -24,10 +29,10 @@ import numpy as np
 from doublecover.control.cluster import EdgeCluster, Polyline, cluster_edges, entry_pose
 from doublecover.control.model import OmniRobotModel
 from doublecover.control.mpc import AlignMPC, FollowMPC, MPCSettings, MPCStepResult, band_line
-from doublecover.control.result import ALIGN, DONE, FOLLOW, TRACK, SolveFailure
+from doublecover.control.result import ALIGN, DONE, FOLLOW, TRACK, WAIT, SolveFailure
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import RobotParams
-from doublecover.trajectory import RobotPath, Segment
+from doublecover.trajectory import Mode, RobotPath, Segment
 
 
 def _check_positive(owner: str, values: dict[str, float]) -> None:
@@ -188,11 +193,16 @@ class PathTracker:
 
 @dataclass(frozen=True)
 class _Task:
-    """A tracked polyline (``cluster`` None) or a filling component."""
+    """A tracked polyline, a filling component, or a wait (``until`` set).
+
+    ``t0`` is the nominal time the task starts [s]; a wait ends at ``until``.
+    """
 
     poly: Polyline | None = None
     speed: float = 0.0
     cluster: EdgeCluster | None = None
+    t0: float = 0.0
+    until: float | None = None
 
 
 class Agent:
@@ -243,6 +253,8 @@ class Agent:
         self.entry_nozzle = np.zeros(2)
         self.fail_streak = 0
         self.follow_prev: MPCStepResult | None = None
+        self.nominal = 0.0
+        self.avoided = False  # the avoidance held or moved it aside in the last step
         self._next_task(0.0)
 
     # -- task sequencing ----------------------------------------------------
@@ -255,13 +267,33 @@ class Agent:
             self.phase = DONE
             return
         task = self.tasks[self.task_i]
-        if task.cluster is None:
+        if task.until is not None:
+            self.phase = WAIT
+        elif task.cluster is None:
             assert task.poly is not None
             self.tracker = PathTracker(task.poly, task.speed, self.model,
                                        self.agent_settings.tracker)
             self.phase = TRACK
         else:
+            self.sigma_body = 0.0
             self._start_align(task.cluster, 0.0)
+
+    def progress(self) -> float:
+        """Where the robot is along its plan, as the plan's nominal time [s]; inf when done.
+
+        Never decreases.  A waiting robot stays at the wait's start (it is
+        still standing there), an aligning one at the point it resumes from.
+        """
+        if self.phase == DONE:
+            return math.inf
+        task = self.tasks[self.task_i]
+        tau = task.t0
+        if self.phase == TRACK and self.tracker is not None:
+            tau += self.tracker.sigma / self.tracker.speed
+        elif self.phase in (ALIGN, FOLLOW) and self.cluster is not None:
+            tau += min(max(self.sigma_body, 0.0), self.cluster.body.length) / self.v_s
+        self.nominal = max(self.nominal, tau)
+        return self.nominal
 
     def _start_align(self, cluster: EdgeCluster, sigma: float) -> None:
         self.cluster = cluster
@@ -300,6 +332,12 @@ class Agent:
     def propose(self, t: float) -> Proposal:
         """Controller output for this step at time ``t`` [s]; does not move the robot."""
         out = Proposal()
+        if self.phase == WAIT:
+            until = self.tasks[self.task_i].until
+            if until is not None and t >= until - 1e-9:
+                self._next_task(t)
+                return self.propose(t) if self.phase != DONE else out
+            return out
         if self.phase == TRACK:
             assert self.tracker is not None
             u, done = self.tracker.step(self.pose, self.upcoming_heading())
@@ -405,13 +443,17 @@ class Agent:
 
 def _tasks(segments: tuple[Segment, ...], clusters: tuple[EdgeCluster, ...],
            robot: RobotParams) -> tuple[_Task, ...]:
-    """The robot's task list: a component at its first segment, other segments tracked."""
+    """The robot's task list: a component at its first segment, waits, other segments tracked."""
     by_first = {c.segments[0]: c for c in clusters}
     in_cluster = {i for c in clusters for i in c.segments}
+    t = RobotPath(segments).timestamps(robot)
     tasks = []
     for i, seg in enumerate(segments):
         if i in by_first:
-            tasks.append(_Task(cluster=by_first[i]))
+            tasks.append(_Task(cluster=by_first[i], t0=float(t[i])))
+        elif seg.mode is Mode.WAIT:
+            if seg.wait > 0:
+                tasks.append(_Task(t0=float(t[i]), until=float(t[i + 1])))
         elif i not in in_cluster and seg.length > 0:
-            tasks.append(_Task(Polyline.from_points(seg.xy), seg.speed(robot)))
+            tasks.append(_Task(Polyline.from_points(seg.xy), seg.speed(robot), t0=float(t[i])))
     return tuple(tasks)

@@ -37,6 +37,8 @@ class StepRecord:
         MPC step time [s]; NaN for tracker steps.
     pose : (3,) float array [m, m, rad]
         Body pose at the end of the step.
+    holding : bool
+        Standing still for the schedule (a wait, a progress gate).
     """
 
     u: np.ndarray
@@ -47,6 +49,7 @@ class StepRecord:
     avoiding: bool
     solve_time: float
     pose: np.ndarray
+    holding: bool = False
 
 
 class SimulationRecorder:
@@ -92,4 +95,5 @@ class SimulationRecorder:
             band_residual=np.asarray([s.band_residual for s in steps], float),
             avoiding=np.asarray([s.avoiding for s in steps], bool),
             solve_time=np.asarray([s.solve_time for s in steps], float),
-            finish_time=finish_time, n_components=n_components, notes=notes)
+            finish_time=finish_time, n_components=n_components, notes=notes,
+            holding=np.asarray([s.holding for s in steps], bool))

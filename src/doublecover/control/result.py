@@ -20,8 +20,8 @@ from doublecover.trajectory import Plan
 FILL_TOLERANCE = 0.01
 
 #: Codes of :attr:`RobotTrace.phase`.
-PHASES = ("track", "align", "follow", "done")
-TRACK, ALIGN, FOLLOW, DONE = range(4)
+PHASES = ("track", "align", "follow", "done", "wait")
+TRACK, ALIGN, FOLLOW, DONE, WAIT = range(5)
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,9 @@ class RobotTrace:
         CLUSTEREDGES components of its path.
     notes : tuple of str
         Events worth reporting (alignment timeouts, aborted passes).
+    holding : (K,) bool array
+        The robot stood still for the schedule in this step: a wait segment,
+        or a progress gate (another robot must pass first).
     """
 
     pose: np.ndarray
@@ -92,6 +95,7 @@ class RobotTrace:
     finish_time: float
     n_components: int
     notes: tuple[str, ...] = ()
+    holding: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     def nozzle_runs(self) -> list[np.ndarray]:
         """Nozzle polylines while it is open, each (M >= 2, 2) [m]."""
@@ -192,6 +196,7 @@ class SimulationResult:
                                                        axis=1).sum()),
             "nozzle_on_time_s": float(r.nozzle_on.sum() * self.dt),
             "avoidance_time_s": float(r.avoiding.sum() * self.dt),
+            "schedule_hold_time_s": float(r.holding.sum() * self.dt),
             "mpc_steps": int(len(st)),
             "mpc_solve_time_mean_s": _stat(st, np.mean),
             "failed_solves": sum(1 for f in self.failures if f.robot == i),
@@ -230,6 +235,8 @@ class SimulationResult:
                             else sim_time),
             "simulated_time_s": sim_time,
             "avoidance_time_s": float(sum(r.avoiding.sum() for r in self.robots) * self.dt),
+            # Standing still for the schedule (waits, progress gates): not avoidance.
+            "schedule_hold_time_s": float(sum(r.holding.sum() for r in self.robots) * self.dt),
             "min_separation_m": None if not math.isfinite(self.min_separation)
             else self.min_separation,
             "safety_distance_m": self.safety_distance,

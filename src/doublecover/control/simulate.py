@@ -7,6 +7,12 @@ every step) and a path tracker; :class:`~doublecover.control.avoidance.PriorityA
 decides who moves; :func:`simulate_plan` steps all robots together at ``dt``
 and owns the :class:`~doublecover.control.recorder.SimulationRecorder`.
 
+The simulator runs the plan's schedule: a robot at a wait segment holds
+until the wait's nominal end, and :func:`~doublecover.schedule.gates.progress_gates`
+keep the order of the deconflicted plan when robots fall behind their
+nominal timing by different amounts (a robot stands still until the robots
+that pass a shared place before it, nominally, have passed it).
+
 Inputs are checked before anything is built: a bad step, horizon, safety
 distance or time cap, a plan without robots or with non-finite coordinates
 raise :class:`~doublecover.errors.InvalidScenarioError`.
@@ -43,11 +49,13 @@ from doublecover.control.result import (
     FOLLOW,
     PHASES,
     TRACK,
+    WAIT,
     RobotTrace,
     SimulationResult,
     SolveFailure,
 )
 from doublecover.errors import InvalidScenarioError
+from doublecover.schedule.gates import ProgressGates, progress_gates
 from doublecover.trajectory import Mode, Plan
 
 __all__ = [
@@ -79,6 +87,12 @@ class SimulationSettings:
     nozzle_simplify : float
         Tolerance of the simplification of the open nozzle's path before the
         distance query [m] (well below :data:`FILL_TOLERANCE`).
+    gates : bool
+        Keep the plan's order at shared places (progress gates).
+    gate_margin : float
+        Added to the safety distance for the gates [m].
+    gate_lookahead : float
+        How far ahead in nominal time a robot checks its gate [s].
     """
 
     agent: AgentSettings = field(default_factory=AgentSettings)
@@ -87,10 +101,13 @@ class SimulationSettings:
     max_time_margin: float = 120.0
     crack_sample_spacing: float = 0.002
     nozzle_simplify: float = 2e-4
+    gates: bool = True
+    gate_margin: float = 0.05
+    gate_lookahead: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("max_time_factor", "max_time_margin", "crack_sample_spacing",
-                     "nozzle_simplify"):
+                     "nozzle_simplify", "gate_margin", "gate_lookahead"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise InvalidScenarioError(
@@ -159,7 +176,10 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
                                   detour_speed=robot.v_e, bounds=plan.scenario.workspace.bounds)
     recorder = SimulationRecorder([a.pose for a in agents])
     initial_sep = min_separation([a.pose for a in agents])
-    wall = _run(agents, avoidance, recorder, settings.dt, t_max)
+    gates = (progress_gates(plan, distance=avoidance.safety_distance, margin=sim.gate_margin,
+                            lookahead=sim.gate_lookahead)
+             if sim.gates and sum(bool(p.segments) for p in plan.robots) > 1 else None)
+    wall = _run(agents, avoidance, recorder, settings.dt, t_max, gates)
     traces = tuple(recorder.trace(i, model, finish_time=a.finish_time,
                                   n_components=a.n_components, notes=tuple(a.notes))
                    for i, a in enumerate(agents))
@@ -176,36 +196,50 @@ def simulate_plan(plan: Plan, *, dt: float = 0.01, horizon: int = 20,
 
 
 def _run(agents: list[Agent], avoidance: PriorityAvoidance, recorder: SimulationRecorder,
-         dt: float, t_max: float) -> float:
+         dt: float, t_max: float, gates: ProgressGates | None = None) -> float:
     """Step the team until every robot is done or ``t_max`` [s]; returns the wall time [s]."""
     wall0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MPCSolveWarning)  # the result lists every failure
         t = 0.0
         while any(a.phase != DONE for a in agents) and t < t_max - 1e-9:
-            _step(agents, avoidance, recorder, t, dt)
+            _step(agents, avoidance, recorder, t, dt, gates)
             t += dt
     return time.perf_counter() - wall0
 
 
 def _step(agents: list[Agent], avoidance: PriorityAvoidance, recorder: SimulationRecorder,
-          t: float, dt: float) -> None:
-    """One step of ``dt`` of the whole team at time ``t``: propose, avoid, move, record."""
+          t: float, dt: float, gates: ProgressGates | None = None) -> None:
+    """One step of ``dt`` of the whole team at time ``t``: propose, hold, avoid, move, record."""
     proposals = [a.propose(t) for a in agents]
     for p in proposals:
         if p.failure is not None:
             recorder.record_failure(p.failure)
+    holding = [a.phase == WAIT for a in agents]
+    if gates is not None:
+        # A robot the avoidance holds back for another one is not waited for:
+        # that would be a standstill (the avoidance's order wins).
+        own = [a.progress() for a in agents]
+        progress = np.array([math.inf if a.avoided else p for a, p in zip(agents, own,
+                                                                            strict=True)])
+        for i, a in enumerate(agents):
+            if a.phase not in (DONE, WAIT) and not gates.allows(i, progress, own[i]):
+                proposals[i].u = np.zeros(3)
+                proposals[i].nozzle_on = False
+                holding[i] = True
     for i, a in enumerate(agents):
         if avoidance.detouring(i):
             a.abort_follow()
     moves = avoidance.resolve([a.pose for a in agents], [p.u for p in proposals],
                               [a.phase for a in agents])
-    for a, p, m in zip(agents, proposals, moves, strict=True):
-        recorder.record_step(a.index, _apply(a, p, m, dt))
+    for a, p, m, h in zip(agents, proposals, moves, holding, strict=True):
+        recorder.record_step(a.index, _apply(a, p, m, dt, h))
+        a.avoided = m.avoiding
     recorder.record_separation(min_separation([a.pose for a in agents]))
 
 
-def _apply(agent: Agent, proposal: Proposal, move: Move, dt: float) -> StepRecord:
+def _apply(agent: Agent, proposal: Proposal, move: Move, dt: float,
+           holding: bool = False) -> StepRecord:
     """Move ``agent`` as decided and describe the step."""
     phase = agent.phase
     on = proposal.nozzle_on and not move.avoiding
@@ -216,7 +250,8 @@ def _apply(agent: Agent, proposal: Proposal, move: Move, dt: float) -> StepRecor
     return StepRecord(u=move.u, phase=phase, nozzle_on=on,
                       tracking_error=float(proposal.tracking_error) if on else math.nan,
                       band_residual=band, avoiding=move.avoiding,
-                      solve_time=float(proposal.solve_time), pose=agent.pose.copy())
+                      solve_time=float(proposal.solve_time), pose=agent.pose.copy(),
+                      holding=holding)
 
 
 def _warn(result: SimulationResult, t_max: float) -> None:

@@ -1,0 +1,145 @@
+"""Plan-level deconfliction on the shared crack maps (issue 9, timed schedules).
+
+For every shared map (80: 32 uniform PNGs, 48 gaussian .mat files), fitted
+to the paper's 4.7 m x 4.5 m site, N = 3: plan with ``hcmr`` and with
+``lawnmower`` (the same prepared problem), without deconfliction, then run
+:func:`doublecover.schedule.deconflict` on each plan and report close
+approaches in nominal time before and after (``conflicts_timed``, at the
+simulator's safety distance), the makespan growth and the inserted waiting.
+Prints one line per map and planner and the summary; ``--report`` writes the
+Markdown report.
+
+    python benchmarks/bench_schedule.py [--limit K] [--planners hcmr lawnmower]
+        [--report benchmarks/results/schedule-2026-12-15.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from doublecover.bench.data import all_maps, crackmaps_dir
+from doublecover.bench.suites import machine_line
+from doublecover.cracks.io import load_crack_map
+from doublecover.pipeline import plan, prepare
+from doublecover.scenario import RobotParams, Scenario, TeamParams
+from doublecover.schedule import (
+    ScheduleSettings,
+    deconflict,
+    makespan,
+    schedule_safety_distance,
+    timed_conflicts,
+)
+
+
+def run_map(path: Path, planners: list[str], settings: ScheduleSettings) -> list[dict]:
+    ws = Scenario.rectangle(4.7, 4.5)
+    cracks, ws = load_crack_map(path, workspace=ws, min_spur=0.069)
+    sc = Scenario(workspace=ws, cracks=cracks, team=TeamParams(n_robots=3), name=path.stem)
+    prep = prepare(sc)
+    robot = sc.robot
+    d = settings.distance(robot)
+    rows = []
+    for name in planners:
+        p = plan(sc, planner=name, prepared=prep, deconflict=False)
+        before = timed_conflicts(p.robots, robot, distance=d, dt=settings.dt)
+        t0 = time.perf_counter()
+        robots, rep = deconflict(p.robots, robot, settings=settings)
+        took = time.perf_counter() - t0
+        after = timed_conflicts(robots, robot, distance=d, dt=settings.dt)
+        m0, m1 = makespan(p.robots, robot), makespan(robots, robot)
+        rows.append({"map": path.stem, "planner": name, "before": len(before),
+                     "after": len(after), "makespan_s": m0, "makespan_after_s": m1,
+                     "growth": (m1 - m0) / m0 if m0 > 0 else 0.0, "waiting_s": rep.waiting_s,
+                     "rounds": rep.rounds, "fallback": rep.fallback_rounds,
+                     "unresolved": rep.unresolved, "time_s": took})
+    return rows
+
+
+def summary(rows: list[dict], planner: str) -> dict[str, float]:
+    r = [x for x in rows if x["planner"] == planner]
+    if not r:
+        return {}
+    g = [x["growth"] for x in r]
+    return {"maps": len(r), "before_total": sum(x["before"] for x in r),
+            "maps_with_conflicts_before": sum(x["before"] > 0 for x in r),
+            "after_total": sum(x["after"] for x in r),
+            "maps_with_conflicts_after": sum(x["after"] > 0 for x in r),
+            "growth_mean": statistics.fmean(g), "growth_max": max(g),
+            "waiting_mean_s": statistics.fmean(x["waiting_s"] for x in r),
+            "waiting_max_s": max(x["waiting_s"] for x in r),
+            "fallback_maps": sum(x["fallback"] > 0 for x in r),
+            "time_mean_s": statistics.fmean(x["time_s"] for x in r),
+            "time_max_s": max(x["time_s"] for x in r)}
+
+
+def report(rows: list[dict], planners: list[str], command: str, total: int,
+           settings: ScheduleSettings, distance: float) -> str:
+    lines = ["# Plan-level deconfliction on the shared maps (2026-12-15)", "",
+             machine_line(), "", f"Command: `{command}`", "",
+             f"{len({r['map'] for r in rows})} of {total} shared maps, N = 3, the paper's "
+             "4.7 m x 4.5 m site and robot.  Close approaches counted in nominal time every "
+             f"{settings.dt} s at the simulator's safety distance {distance:.3f} m; the "
+             f"deconfliction keeps {distance + settings.margin:.3f} m (margin "
+             f"{settings.margin} m).  Makespan = slowest robot's nominal finishing time.", "",
+             "| planner | maps | conflicts_timed before (maps) | after (maps) | makespan growth "
+             "mean | max | waiting mean [s] | max [s] | fallback maps | deconflict time mean "
+             "[s] | max [s] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name in planners:
+        s = summary(rows, name)
+        if s:
+            lines.append(
+                f"| {name} | {s['maps']} | {s['before_total']} ({s['maps_with_conflicts_before']})"
+                f" | {s['after_total']} ({s['maps_with_conflicts_after']}) | "
+                f"{100 * s['growth_mean']:.2f} % | {100 * s['growth_max']:.2f} % | "
+                f"{s['waiting_mean_s']:.1f} | {s['waiting_max_s']:.1f} | {s['fallback_maps']} | "
+                f"{s['time_mean_s']:.2f} | {s['time_max_s']:.2f} |")
+    lines += ["", "## Per map", "",
+              "| map | planner | before | after | makespan [s] | after [s] | growth | "
+              "waiting [s] | rounds | fallback |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['map']} | {r['planner']} | {r['before']} | {r['after']} | "
+                     f"{r['makespan_s']:.1f} | {r['makespan_after_s']:.1f} | "
+                     f"{100 * r['growth']:.2f} % | {r['waiting_s']:.1f} | {r['rounds']} | "
+                     f"{r['fallback']} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--limit", type=int, default=None, help="first K maps only")
+    ap.add_argument("--every", type=int, default=1, help="every K-th map (spread a subset)")
+    ap.add_argument("--planners", nargs="+", default=["hcmr", "lawnmower"])
+    ap.add_argument("--report", default=None, help="write the Markdown report here")
+    args = ap.parse_args(argv)
+    crackmaps_dir()
+    maps = all_maps()[::args.every]
+    if args.limit is not None:
+        maps = maps[:args.limit]
+    settings = ScheduleSettings()
+    distance = schedule_safety_distance(RobotParams())
+    rows: list[dict] = []
+    for k, path in enumerate(maps):
+        for r in run_map(path, args.planners, settings):
+            rows.append(r)
+            print(f"[{k + 1}/{len(maps)}] {r['map']} {r['planner']}: conflicts_timed "
+                  f"{r['before']} -> {r['after']}, makespan {r['makespan_s']:.1f} -> "
+                  f"{r['makespan_after_s']:.1f} s ({100 * r['growth']:+.2f} %), waiting "
+                  f"{r['waiting_s']:.1f} s, rounds {r['rounds']}, fallback {r['fallback']}, "
+                  f"{r['time_s']:.2f} s", flush=True)
+    for name in args.planners:
+        print(name, summary(rows, name))
+    if args.report:
+        cmd = "python3 benchmarks/bench_schedule.py " + " ".join(sys.argv[1:] if argv is None
+                                                                  else argv)
+        text = report(rows, args.planners, cmd.strip(), len(all_maps()), settings, distance)
+        Path(args.report).write_text(text, encoding="utf-8")
+        print(f"wrote {args.report}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

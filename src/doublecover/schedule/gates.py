@@ -1,0 +1,133 @@
+"""Progress gates: the order in which robots pass the places they share.
+
+In closed loop robots fall behind their nominal timing by different amounts
+(alignment, tracking), so waits alone no longer keep them apart.  The
+schedule still fixes an order: where robot ``i`` comes within the gate
+distance of robot ``j``'s position at nominal time ``tau``, and did so
+nominally earlier (at ``b <= tau - lookahead``), ``j`` must not reach
+``tau`` before ``i`` is past ``b``.  Every requirement points to a strictly
+earlier nominal time, so the robot with the least progress is never held
+and gates cannot deadlock (the argument of action-dependency graphs,
+Hoenig et al., RA-L 2019).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from doublecover.schedule.timing import Exempt, Timeline, depot_points, schedule_safety_distance
+from doublecover.trajectory import Plan
+
+
+@dataclass(frozen=True)
+class ProgressGates:
+    """Per robot, the progress every other robot needs before it may go on.
+
+    Attributes
+    ----------
+    dt : float
+        Step of the nominal-time grid [s].
+    lookahead : float
+        A robot at progress ``tau`` checks the gate of ``tau + lookahead`` [s].
+    required : tuple of (N, K_j) float arrays [s]
+        ``required[j][i, k]``: robot ``i`` must be past this nominal time
+        before robot ``j`` reaches ``k dt`` (-inf: no requirement);
+        non-decreasing in ``k``.
+    """
+
+    dt: float
+    lookahead: float
+    required: tuple[np.ndarray, ...]
+
+    def needs(self, j: int, progress: float) -> np.ndarray:
+        """What robot ``j`` at nominal progress ``progress`` [s] needs, (N,) [s]."""
+        req = self.required[j]
+        if req.shape[1] == 0:
+            return np.full(req.shape[0], -math.inf)
+        k = min(int(math.ceil((progress + self.lookahead) / self.dt)), req.shape[1] - 1)
+        return req[:, max(k, 0)]
+
+    def allows(self, j: int, progress: np.ndarray, own: float | None = None) -> bool:
+        """Robot ``j`` may advance, given every robot's progress (N,) [s] (inf: done).
+
+        ``own`` replaces ``progress[j]`` as robot ``j``'s own progress.
+        """
+        need = self.needs(j, float(progress[j] if own is None else own))
+        others = np.arange(len(need)) != j
+        return bool(np.all(progress[others] > need[others]))
+
+
+def progress_gates(plan: Plan, *, distance: float | None = None, margin: float = 0.05,
+                   dt: float = 0.1, lookahead: float = 0.5) -> ProgressGates:
+    """The gates of a (deconflicted) plan.
+
+    Parameters
+    ----------
+    plan : Plan
+    distance : float, optional
+        Safety distance [m]; default the simulator's for the plan's robot.
+    margin : float
+        Added to it for the gates [m] (room for tracking errors).
+    dt : float
+        Nominal-time grid [s].
+    lookahead : float
+        Gate look-ahead [s]; also the least nominal time between two robots'
+        visits that is ordered.
+
+    Examples
+    --------
+    >>> from doublecover.scenario import CrackNetwork, Scenario
+    >>> from doublecover.trajectory import Mode, RobotPath, Segment
+    >>> sc = Scenario(workspace=Scenario.rectangle(3.0, 1.0),
+    ...               cracks=CrackNetwork.from_lists([[(0.5, 0.5), (1.5, 0.5)]]))
+    >>> a = RobotPath((Segment(Mode.EXPLORE, [(0, 0.5), (1, 0.5)]),))
+    >>> b = RobotPath((Segment.waiting((2, 0.5), 15.0),
+    ...                Segment(Mode.EXPLORE, [(2, 0.5), (1, 0.5)])))
+    >>> g = progress_gates(Plan("x", sc, (a, b)))
+    >>> bool(g.allows(1, np.array([3.0, 20.0]))), bool(g.allows(1, np.array([np.inf, 20.0])))
+    (False, True)
+    """
+    robot = plan.scenario.robot
+    d = (schedule_safety_distance(robot) if distance is None else distance) + margin
+    lines = [Timeline.of(p, robot) for p in plan.robots]
+    exempt = Exempt(depot_points(plan.robots, d))
+    grids, pos, active = [], [], []
+    for ln in lines:
+        t = np.arange(int(math.ceil(ln.end / dt)) + 1) * dt
+        p = ln.at(t)
+        grids.append(t)
+        pos.append(p)
+        active.append(~exempt.mask(ln, t, p))
+    n = len(lines)
+    required = []
+    for j in range(n):
+        req = np.full((n, len(grids[j])), -math.inf)
+        for i in range(n):
+            if i != j and active[i].any() and active[j].any():
+                req[i] = _requirement(grids[j], pos[j], active[j], grids[i], pos[i], active[i],
+                                      d, lookahead)
+        required.append(np.maximum.accumulate(req, axis=1))
+    return ProgressGates(dt, lookahead, tuple(required))
+
+
+def _requirement(tj: np.ndarray, pj: np.ndarray, aj: np.ndarray, ti: np.ndarray,
+                 pi: np.ndarray, ai: np.ndarray, d: float, lookahead: float) -> np.ndarray:
+    """Latest time of robot i near robot j's sample k, at least ``lookahead`` before it."""
+    out = np.full(len(tj), -math.inf)
+    cand = np.flatnonzero(ai)
+    rows = np.flatnonzero(aj)
+    tree = cKDTree(pi[cand])
+    hits = tree.query_ball_point(pj[rows], d)
+    counts = np.fromiter((len(h) for h in hits), dtype=int, count=len(hits))
+    if counts.sum() == 0:
+        return out
+    k = np.repeat(rows, counts)
+    m = cand[np.concatenate([np.asarray(h, dtype=int) for h in hits if len(h)])]
+    b = ti[m]
+    keep = b <= tj[k] - lookahead
+    np.maximum.at(out, k[keep], b[keep])
+    return out

@@ -1,0 +1,239 @@
+"""Nominal timing of a plan and close approaches in time (the conflicts to remove)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from doublecover.errors import InvalidScenarioError
+from doublecover.scenario import RobotParams
+from doublecover.trajectory import Mode, RobotPath
+
+#: Tolerance of "standing at the depot point" [m].
+_AT_DEPOT = 1e-6
+
+
+@dataclass(frozen=True)
+class ScheduleSettings:
+    """How schedules are sampled and deconflicted.
+
+    Attributes
+    ----------
+    dt : float
+        Sampling step of schedule.csv and of the conflict search [s].
+    safety_distance : float or None
+        Smallest allowed centre distance [m]; None: the simulator's default
+        for the robot (:func:`schedule_safety_distance`).
+    margin : float
+        Extra distance the deconfliction keeps on top of it [m] (room for
+        tracking errors in closed loop); conflicts are counted without it.
+    max_rounds : int
+        Rounds of the both-orders search before the priority fallback.
+    max_wait : float or None
+        Longest single wait tried [s]; None: the plan's makespan plus 60 s.
+    lookahead : bool
+        Judge each choice of yielder by completing the deconfliction greedily
+        with it (both orders tried to the end); else by its own wait only.
+    leads : tuple of float
+        How long before a conflict a yielding robot may stop [s] (candidates;
+        a later departure, a wait at t = 0, is always tried too).
+    """
+
+    dt: float = 0.1
+    safety_distance: float | None = None
+    margin: float = 0.03
+    max_rounds: int = 400
+    max_wait: float | None = None
+    leads: tuple[float, ...] = (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
+    lookahead: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise InvalidScenarioError(f"schedule dt must be a positive number, got {self.dt}")
+        if self.safety_distance is not None and not (
+                math.isfinite(self.safety_distance) and self.safety_distance > 0):
+            raise InvalidScenarioError(
+                f"safety distance must be a positive number of metres, got {self.safety_distance}")
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise InvalidScenarioError(f"schedule margin must be >= 0, got {self.margin}")
+        if self.max_rounds < 0:
+            raise InvalidScenarioError(f"max_rounds must be >= 0, got {self.max_rounds}")
+
+    def distance(self, robot: RobotParams) -> float:
+        """The safety distance for ``robot`` [m]."""
+        if self.safety_distance is not None:
+            return float(self.safety_distance)
+        return schedule_safety_distance(robot)
+
+
+def schedule_safety_distance(robot: RobotParams) -> float:
+    """The simulator's default safety distance for ``robot`` [m].
+
+    >>> round(schedule_safety_distance(RobotParams()), 3)
+    0.467
+    """
+    # Imported here: the control package's __init__ loads the simulator, which
+    # loads these gates; a module-level import would close that loop at run time.
+    from doublecover.control.avoidance import default_safety_distance
+    from doublecover.control.model import OmniRobotModel
+
+    return default_safety_distance(OmniRobotModel.from_params(robot))
+
+
+# ------------------------------------------------------------------ timing
+
+@dataclass(frozen=True)
+class Timeline:
+    """One robot's nominal trajectory as time-stamped knots.
+
+    Attributes
+    ----------
+    t : (K,) float array [s]
+        Non-decreasing knot times, from 0.
+    xy : (K, 2) float array [m]
+        Robot centre at each knot; linear in between, held after the end.
+    departure, arrival : float
+        When the robot first moves and when it stops for good [s].
+    """
+
+    t: np.ndarray
+    xy: np.ndarray
+    departure: float
+    arrival: float
+
+    @classmethod
+    def of(cls, path: RobotPath, robot: RobotParams) -> Timeline:
+        ts, pts = [], []
+        t0 = 0.0
+        moving: list[tuple[float, float]] = []
+        for seg in path.segments:
+            if seg.mode is Mode.WAIT:
+                t_seg = np.array([0.0, seg.wait])
+            else:
+                step = np.linalg.norm(np.diff(seg.xy, axis=0), axis=1)
+                t_seg = np.concatenate([[0.0], np.cumsum(step)]) / seg.speed(robot)
+                if seg.length > 0:
+                    moving.append((t0, t0 + float(t_seg[-1])))
+            ts.append(t0 + t_seg)
+            pts.append(seg.xy)
+            t0 += float(t_seg[-1])
+        if not ts:
+            return cls(np.zeros(1), np.zeros((1, 2)), 0.0, 0.0)
+        dep = moving[0][0] if moving else t0
+        arr = moving[-1][1] if moving else t0
+        return cls(np.concatenate(ts), np.vstack(pts), dep, arr)
+
+    @property
+    def end(self) -> float:
+        """Finishing time [s]."""
+        return float(self.t[-1])
+
+    def at(self, times: np.ndarray) -> np.ndarray:
+        """Positions at ``times`` (T,), (T, 2) [m]."""
+        times = np.asarray(times, dtype=float)
+        return np.column_stack([np.interp(times, self.t, self.xy[:, 0]),
+                                np.interp(times, self.t, self.xy[:, 1])])
+
+    def parked(self, times: np.ndarray) -> np.ndarray:
+        """Before departure or after arrival, (T,) bool."""
+        times = np.asarray(times, dtype=float)
+        return (times < self.departure) | (times >= self.arrival)
+
+
+def timelines(plan_robots: tuple[RobotPath, ...], robot: RobotParams) -> list[Timeline]:
+    return [Timeline.of(p, robot) for p in plan_robots]
+
+
+def makespan(robots: tuple[RobotPath, ...], robot: RobotParams) -> float:
+    """Slowest robot's nominal finishing time, waits included [s]."""
+    return max((p.duration(robot) for p in robots), default=0.0)
+
+
+def depot_points(robots: tuple[RobotPath, ...], d: float) -> np.ndarray:
+    """Shared start points and shared end points (two or more closer than ``d``), (M, 2)."""
+    out = []
+    for pts in ([p.segments[0].xy[0] for p in robots if p.segments],
+                [p.segments[-1].xy[-1] for p in robots if p.segments]):
+        out += [s for i, s in enumerate(pts)
+                if any(j != i and np.hypot(*(s - o)) < d for j, o in enumerate(pts))]
+    return np.array(out).reshape(-1, 2)
+
+
+class Exempt:
+    """Which samples of a robot are parked at a depot (and so conflict with no one)."""
+
+    def __init__(self, depots: np.ndarray) -> None:
+        self.depots = depots
+
+    def mask(self, line: Timeline, times: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        if len(self.depots) == 0:
+            return np.zeros(len(times), dtype=bool)
+        near = np.min(np.linalg.norm(pos[:, None, :] - self.depots[None], axis=2), axis=1)
+        return line.parked(times) & (near <= _AT_DEPOT)
+
+
+# --------------------------------------------------------------- conflicts
+
+@dataclass(frozen=True)
+class Conflict:
+    """One close approach in nominal time.
+
+    Attributes
+    ----------
+    robots : (int, int)
+        The two robots, lower index first.
+    t_start, t_end : float
+        First and last sample of the approach [s].
+    min_distance : float
+        Closest centre distance during it [m].
+    """
+
+    robots: tuple[int, int]
+    t_start: float
+    t_end: float
+    min_distance: float
+
+
+def _grid(robots: tuple[RobotPath, ...], robot: RobotParams, dt: float) -> np.ndarray:
+    span = makespan(robots, robot)
+    return np.arange(int(math.ceil(span / dt)) + 1) * dt
+
+
+def timed_conflicts(robots: tuple[RobotPath, ...], robot: RobotParams, *,
+                    distance: float, dt: float = 0.1) -> list[Conflict]:
+    """Every close approach (a run of samples closer than ``distance``), by start time.
+
+    Examples
+    --------
+    >>> from doublecover.trajectory import Segment
+    >>> a = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),))
+    >>> b = RobotPath((Segment(Mode.EXPLORE, [(1, 0), (0, 0)]),))
+    >>> [(c.robots, round(c.t_start, 1)) for c in timed_conflicts((a, b), RobotParams(),
+    ...                                                           distance=0.45)]
+    [((0, 1), 2.8)]
+    """
+    lines = timelines(robots, robot)
+    grid = _grid(robots, robot, dt)
+    exempt = Exempt(depot_points(robots, distance))
+    pos = [ln.at(grid) for ln in lines]
+    free = [exempt.mask(ln, grid, p) for ln, p in zip(lines, pos, strict=True)]
+    out = []
+    for i in range(len(robots)):
+        for j in range(i + 1, len(robots)):
+            if not robots[i].segments or not robots[j].segments:
+                continue
+            dist = np.linalg.norm(pos[i] - pos[j], axis=1)
+            close = (dist < distance) & ~free[i] & ~free[j]
+            for a, b in _runs(close):
+                out.append(Conflict((i, j), float(grid[a]), float(grid[b - 1]),
+                                    float(dist[a:b].min())))
+    return sorted(out, key=lambda c: (c.t_start, c.robots))
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open index ranges of the True runs of ``mask``."""
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(m))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
