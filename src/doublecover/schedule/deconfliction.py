@@ -74,8 +74,9 @@ class _Search:
         self.s = settings
         self.d = distance
         self.exempt = Exempt(depots)
-        span = makespan(tuple(paths), robot)
-        self.max_wait = settings.max_wait if settings.max_wait is not None else span + 60.0
+        # Long enough to serialise the whole team (the fallback's last resort).
+        total = float(sum(p.duration(robot) for p in paths))
+        self.max_wait = settings.max_wait if settings.max_wait is not None else total + 60.0
         self.lines = timelines(tuple(paths), robot)
 
     def copy(self) -> _Search:

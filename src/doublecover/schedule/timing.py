@@ -32,7 +32,8 @@ class ScheduleSettings:
     max_rounds : int
         Rounds of the both-orders search before the priority fallback.
     max_wait : float or None
-        Longest single wait tried [s]; None: the plan's makespan plus 60 s.
+        Longest single wait tried [s]; None: all robots' times added up plus
+        60 s (enough to let every other robot finish first).
     lookahead : bool
         Judge each choice of yielder by completing the deconfliction greedily
         with it (both orders tried to the end); else by its own wait only.
