@@ -16,6 +16,7 @@ Markdown report.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -113,18 +114,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit", type=int, default=None, help="first K maps only")
     ap.add_argument("--every", type=int, default=1, help="every K-th map (spread a subset)")
     ap.add_argument("--planners", nargs="+", default=["hcmr", "lawnmower"])
+    ap.add_argument("--start", type=int, default=0, help="first map index (with --every)")
+    ap.add_argument("--rows", default=None, help="append each measured row to this JSONL file")
+    ap.add_argument("--summarise", nargs="+", default=None, metavar="JSONL",
+                    help="no planning: report the rows of these files")
     ap.add_argument("--report", default=None, help="write the Markdown report here")
     args = ap.parse_args(argv)
     crackmaps_dir()
-    maps = all_maps()[::args.every]
-    if args.limit is not None:
-        maps = maps[:args.limit]
     settings = ScheduleSettings()
     distance = schedule_safety_distance(RobotParams())
     rows: list[dict] = []
+    if args.summarise:
+        for f in args.summarise:
+            rows += [json.loads(line) for line in Path(f).read_text().splitlines() if line]
+        maps = []
+    else:
+        maps = all_maps()[args.start::args.every]
+        if args.limit is not None:
+            maps = maps[:args.limit]
     for k, path in enumerate(maps):
         for r in run_map(path, args.planners, settings):
             rows.append(r)
+            if args.rows:
+                with open(args.rows, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps(r) + "\n")
             print(f"[{k + 1}/{len(maps)}] {r['map']} {r['planner']}: conflicts_timed "
                   f"{r['before']} -> {r['after']}, makespan {r['makespan_s']:.1f} -> "
                   f"{r['makespan_after_s']:.1f} s ({100 * r['growth']:+.2f} %), waiting "

@@ -38,7 +38,7 @@ def test_plan_writes_the_four_files(small_map: Path, tmp_path: Path, capsys) -> 
     code, stdout, _ = run(["plan", str(small_map), "--robots", "2", "--planner", "g-mscc",
                            "--out", str(out)], capsys)
     assert code == 0
-    for name in ("plan.json", "metrics.json", "plan.png", "plan.geojson"):
+    for name in ("plan.json", "metrics.json", "plan.png", "plan.geojson", "schedule.csv"):
         assert (out / name).stat().st_size > 0
     m = json.loads((out / "metrics.json").read_text())
     assert set(m) >= METRIC_KEYS
@@ -47,7 +47,8 @@ def test_plan_writes_the_four_files(small_map: Path, tmp_path: Path, capsys) -> 
     assert m["filling_coverage"] >= 0.999
     gj = json.loads((out / "plan.geojson").read_text())
     assert gj["type"] == "FeatureCollection"
-    assert {f["properties"]["mode"] for f in gj["features"]} <= {"explore", "service", "transit"}
+    assert {f["properties"]["mode"] for f in gj["features"]} <= {"explore", "service", "transit",
+                                                                "wait"}
     assert {f["properties"]["robot"] for f in gj["features"]} == {0, 1}
     assert "sensor coverage" in stdout
 
@@ -148,7 +149,7 @@ def test_demo_writes_the_four_files(tmp_path: Path, capsys) -> None:
     code, stdout, _ = run(["demo", "--out", str(out)], capsys)
     assert code == 0
     assert {p.name for p in out.iterdir()} == {"plan.json", "metrics.json", "plan.png",
-                                              "plan.geojson"}
+                                              "plan.geojson", "schedule.csv"}
     assert "demo" in stdout
 
 

@@ -66,7 +66,9 @@ def _robot_rows(path: RobotPath, robot: RobotParams, dt: float) -> dict[str, np.
     bounds = path.timestamps(robot)
     end = float(bounds[-1])
     times = np.unique(np.round(np.concatenate([np.arange(0.0, end, dt), bounds]), 9))
-    k = np.clip(np.searchsorted(bounds, times, side="right") - 1, 0, len(path.segments) - 1)
+    # Rounded alike, so that a boundary row belongs to the segment it starts.
+    k = np.clip(np.searchsorted(np.round(bounds, 9), times, side="right") - 1, 0,
+                len(path.segments) - 1)
     segs = path.segments
     mode = np.array([segs[i].mode.value for i in k])
     speed = np.array([segs[i].speed(robot) for i in k])

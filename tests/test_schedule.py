@@ -1,0 +1,323 @@
+"""Timed schedules: nominal timing, deconfliction by waits, schedule.csv, old plans."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Point
+
+from doublecover.cli import main
+from doublecover.scenario import CrackNetwork, RobotParams, Scenario, TeamParams
+from doublecover.schedule import (
+    SCHEDULE_COLUMNS,
+    ScheduleSettings,
+    Timeline,
+    deconflict,
+    insert_wait,
+    progress_gates,
+    sample_schedule,
+    schedule_safety_distance,
+    timed_conflicts,
+)
+from doublecover.trajectory import Mode, Plan, RobotPath, Segment
+
+ROBOT = RobotParams()
+D = schedule_safety_distance(ROBOT)
+
+
+def _moving_xy(path: RobotPath) -> np.ndarray:
+    """The path's polyline without waits and repeated points."""
+    xy = np.vstack([s.xy for s in path.segments if s.mode is not Mode.WAIT])
+    keep = np.r_[True, np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-12]
+    return xy[keep]
+
+
+@st.composite
+def crossing_teams(draw: st.DrawFn) -> tuple[RobotPath, ...]:
+    """2-3 robots that start and end at their own homes, far apart on a circle of
+    radius 3 m, and wander through a shared 2 m x 2 m centre (explore, service
+    and transit pieces): waits can always resolve them, at worst one robot after
+    the other."""
+    n = draw(st.integers(2, 3))
+    paths = []
+    for i in range(n):
+        ang = 2 * math.pi * i / n + draw(st.floats(-0.3, 0.3))
+        home = 3.0 * np.array([math.cos(ang), math.sin(ang)])
+        k = draw(st.integers(1, 4))
+        mids = np.array([[draw(st.floats(-1, 1)), draw(st.floats(-1, 1))] for _ in range(k)])
+        pts = np.vstack([home, mids, home * 1.02])
+        segs = []
+        for j in range(len(pts) - 1):
+            mode = draw(st.sampled_from([Mode.EXPLORE, Mode.SERVICE, Mode.TRANSIT]))
+            ab = pts[j:j + 2]
+            if np.linalg.norm(ab[1] - ab[0]) < 1e-6:
+                continue
+            segs.append(Segment(mode, ab, crack=ab.copy() if mode is Mode.SERVICE else None))
+        paths.append(RobotPath(tuple(segs)))
+    return tuple(paths)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(crossing_teams())
+def test_deconflicted_plans_have_no_timed_conflict(robots: tuple[RobotPath, ...]) -> None:
+    out, rep = deconflict(robots, ROBOT)
+    assert rep.unresolved == 0
+    assert timed_conflicts(out, ROBOT, distance=rep.distance) == []
+    assert timed_conflicts(out, ROBOT, distance=D) == []
+    for before, after in zip(robots, out, strict=True):
+        # Same geometry, same length; time only grows, by exactly the waits.
+        la, lb = LineString(_moving_xy(before)), LineString(_moving_xy(after))
+        assert la.hausdorff_distance(lb) < 1e-9
+        assert np.allclose(_moving_xy(after)[[0, -1]], _moving_xy(before)[[0, -1]])
+        assert math.isclose(before.length, after.length, abs_tol=1e-9)
+        assert after.duration(ROBOT) >= before.duration(ROBOT) - 1e-9
+        assert math.isclose(after.duration(ROBOT) - before.duration(ROBOT),
+                            after.waiting - before.waiting, abs_tol=1e-6)
+        # No service pass is cut by a wait.
+        n_service = sum(s.mode is Mode.SERVICE for s in before.segments)
+        assert sum(s.mode is Mode.SERVICE for s in after.segments) == n_service
+    assert math.isclose(rep.waiting_s, sum(p.waiting for p in out), abs_tol=1e-6)
+    assert rep.makespan_after_s >= rep.makespan_before_s - 1e-9
+
+
+def test_a_crossing_is_resolved_by_the_robot_whose_wait_costs_least() -> None:
+    # Robot 0 has a long path, robot 1 a short one: robot 1 yields, makespan unchanged.
+    long_path = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (4, 0)]),
+                           Segment(Mode.EXPLORE, [(4, 0), (4, 3)])))
+    short = RobotPath((Segment(Mode.EXPLORE, [(1.5, -1.5), (1.5, 1.5)]),))
+    assert timed_conflicts((long_path, short), ROBOT, distance=D)
+    out, rep = deconflict((long_path, short), ROBOT)
+    assert out[0] == long_path and out[1].waiting > 0
+    assert rep.makespan_after_s == pytest.approx(rep.makespan_before_s)
+    assert timed_conflicts(out, ROBOT, distance=D) == []
+
+
+def test_robots_parked_at_a_shared_start_do_not_conflict() -> None:
+    depot = (0.0, 0.0)
+    a = RobotPath((Segment(Mode.EXPLORE, [depot, (3, 0)]),))
+    b = RobotPath((Segment(Mode.EXPLORE, [depot, (0, 3)]),))
+    before = timed_conflicts((a, b), ROBOT, distance=D)
+    assert before and before[0].t_start == 0.0  # leaving together: a real conflict
+    out, rep = deconflict((a, b), ROBOT)
+    assert rep.unresolved == 0 and rep.waiting_s > 0
+    # The resolution is a staggered departure: one robot waits at the depot.
+    waiter = [p for p in out if p.waiting > 0]
+    assert len(waiter) == 1 and waiter[0].segments[0].mode is Mode.WAIT
+    assert np.allclose(waiter[0].segments[0].xy[0], depot)
+
+
+def test_insert_wait_splits_explore_never_service() -> None:
+    path = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),
+                      Segment(Mode.SERVICE, [(1, 0), (1, 0.3)], crack=[(1, 0), (1, 0.3)])))
+    t_service = 10.0  # 1 m at v_e
+    mid_service = insert_wait(path, ROBOT, t_service + 2.0, 4.0)
+    assert [s.mode for s in mid_service.segments] == [Mode.EXPLORE, Mode.WAIT, Mode.SERVICE]
+    mid_explore = insert_wait(path, ROBOT, 3.0, 4.0)
+    assert [s.mode for s in mid_explore.segments] == [Mode.EXPLORE, Mode.WAIT, Mode.EXPLORE,
+                                                      Mode.SERVICE]
+    assert np.allclose(mid_explore.segments[1].xy[0], (0.3, 0.0))
+    twice = insert_wait(mid_explore, ROBOT, 3.5, 1.0)  # inside the wait: it grows
+    assert [s.wait for s in twice.segments if s.mode is Mode.WAIT] == [5.0]
+    for p in (mid_service, mid_explore, twice):
+        assert p.length == pytest.approx(path.length)
+        assert p.duration(ROBOT) == pytest.approx(path.duration(ROBOT) + p.waiting)
+
+
+def test_wait_segments_are_validated() -> None:
+    with pytest.raises(ValueError, match="one point"):
+        Segment(Mode.WAIT, [(0, 0), (1, 0)], wait=1.0)
+    with pytest.raises(ValueError, match="non-negative"):
+        Segment.waiting((0, 0), -1.0)
+    with pytest.raises(ValueError, match="only a wait"):
+        Segment(Mode.EXPLORE, [(0, 0), (1, 0)], wait=1.0)
+    w = Segment.waiting((0.5, 0.5), 3.0)
+    assert w.length == 0 and w.duration(ROBOT) == 3.0 and w.speed(ROBOT) == 0.0
+
+
+def _plan(robots: tuple[RobotPath, ...]) -> Plan:
+    sc = Scenario(workspace=Scenario.rectangle(6.0, 6.0),
+                  cracks=CrackNetwork.from_lists([[(1.0, 1.0), (2.0, 1.0)]]),
+                  team=TeamParams(n_robots=len(robots)))
+    return Plan("test", sc, robots)
+
+
+def _example_plan_with_waits() -> Plan:
+    a = RobotPath((Segment(Mode.EXPLORE, [(0.5, 3), (5.5, 3)]),))
+    b = RobotPath((Segment(Mode.TRANSIT, [(3, 0.5), (3, 1.0)]),
+                   Segment(Mode.SERVICE, [(3, 1.0), (3, 1.6)], crack=[(3, 1.0), (3, 1.6)]),
+                   Segment(Mode.EXPLORE, [(3, 1.6), (3, 5.5)])))
+    out, rep = deconflict((a, b), ROBOT)
+    assert rep.waiting_s > 0
+    return _plan(out)
+
+
+@given(crossing_teams())
+@settings(max_examples=10, deadline=None)
+def test_schedule_sampling_matches_the_plan(robots: tuple[RobotPath, ...]) -> None:
+    plan = _plan(robots)
+    sch = sample_schedule(plan)
+    for i, path in enumerate(plan.robots):
+        rows = sch.robot == i
+        t = sch.t[rows]
+        assert t[0] == 0.0 and np.all(np.diff(t) > 0)  # monotone timestamps
+        bounds = path.timestamps(ROBOT)
+        assert np.all(np.isin(np.round(bounds, 9), np.round(t, 9)))  # every boundary
+        assert np.max(np.diff(t)) <= 0.1 + 1e-9  # the fixed step at most
+        xy = np.column_stack([sch.x[rows], sch.y[rows]])
+        line = LineString(_moving_xy(path))
+        assert max(line.distance(Point(p)) for p in xy) < 1e-6  # on the path
+        assert np.allclose(xy, Timeline.of(path, ROBOT).at(t), atol=1e-6)
+        # Speeds follow from consecutive rows, nozzle exactly while servicing.
+        step = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+        expect = sch.speed[rows][:-1] * np.diff(t)
+        bad = np.flatnonzero(np.abs(step - expect) > 1e-6)
+        assert len(bad) == 0, (i, t[bad[:3]], step[bad[:3]], expect[bad[:3]])
+        expected = sch.mode[rows] == "service"
+        expected[-1] = False  # the end point: standing, nozzle off
+        assert np.array_equal(sch.nozzle[rows], expected)
+        assert sch.speed[rows][-1] == 0.0
+
+
+def test_schedule_csv_columns_and_waits() -> None:
+    plan = _example_plan_with_waits()
+    text = sample_schedule(plan).to_csv()
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert tuple(rows[0]) == SCHEDULE_COLUMNS
+    assert {r["nozzle"] for r in rows} == {"on", "off"}
+    waits = [r for r in rows if r["mode"] == "wait"]
+    assert waits and all(float(r["speed"]) == 0 and r["nozzle"] == "off" for r in waits)
+    assert {r["robot"] for r in rows} == {"0", "1"}
+    on = [r for r in rows if r["nozzle"] == "on"]
+    assert all(r["mode"] == "service" for r in on)
+
+
+def test_plan_json_carries_t0_t1_and_old_files_still_load() -> None:
+    plan = _example_plan_with_waits()
+    data = json.loads(plan.to_json())
+    for robot in data["robots"]:
+        segs = robot["segments"]
+        assert segs[0]["t0"] == 0.0
+        assert all(a["t1"] == pytest.approx(b["t0"]) for a, b in zip(segs, segs[1:], strict=False))
+        assert segs[-1]["t1"] == pytest.approx(robot["time_s"])
+        for s in segs:
+            if s["mode"] == "wait":
+                assert s["xy"][0] == s["xy"][-1] and s["t1"] - s["t0"] > 0
+    again = Plan.from_dict(data)
+    assert [p.timestamps(ROBOT).tolist() for p in again.robots] == pytest.approx(
+        [p.timestamps(ROBOT).tolist() for p in plan.robots])
+    # A plan.json written before timestamps existed: no t0/t1, no waits.
+    old = _plan((RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),
+                            Segment(Mode.SERVICE, [(1, 0), (1, 0.3)],
+                                    crack=[(1, 0), (1, 0.3)]))),))
+    legacy = json.loads(old.to_json())
+    for r in legacy["robots"]:
+        for s in r["segments"]:
+            del s["t0"], s["t1"]
+    loaded = Plan.from_dict(legacy)
+    assert loaded.robots[0].timestamps(ROBOT) == pytest.approx([0.0, 10.0, 20.0])
+    assert json.loads(loaded.to_json())["robots"][0]["segments"][1]["t1"] == pytest.approx(20.0)
+
+
+def test_metrics_count_waits_in_time_not_length() -> None:
+    from doublecover.metrics import evaluate
+
+    plan = _example_plan_with_waits()
+    m = evaluate(plan, service_length=0.6, free_area=30.0)
+    assert m["conflicts_timed"] == 0
+    assert m["waiting_s"] == pytest.approx(sum(p.waiting for p in plan.robots))
+    assert m["waiting_s"] > 0
+    waiter = int(np.argmax([p.waiting for p in plan.robots]))
+    r = m["robots"][waiter]
+    assert r["time_s"] == pytest.approx(plan.robots[waiter].duration(ROBOT))
+    assert r["length_by_mode_m"]["wait"] == 0.0
+    assert r["path_length_m"] == pytest.approx(plan.robots[waiter].length)
+    plain = _plan(tuple(RobotPath(tuple(s for s in p.segments if s.mode is not Mode.WAIT))
+                        for p in plan.robots))
+    m0 = evaluate(plain, service_length=0.6, free_area=30.0)
+    assert m0["conflicts_timed"] > 0 and m0["waiting_s"] == 0.0
+    assert m0["total_path_length_m"] == pytest.approx(m["total_path_length_m"])
+
+
+def test_progress_gates_order_shared_places() -> None:
+    plan = _example_plan_with_waits()
+    gates = progress_gates(plan)
+    n = len(plan.robots)
+    for j in range(n):
+        req = gates.required[j]
+        assert req.shape[0] == n and np.all(np.diff(req, axis=1) >= 0)  # monotone
+        times = np.arange(req.shape[1]) * gates.dt
+        finite = np.isfinite(req)
+        # Every requirement points to a strictly earlier nominal time: no deadlock.
+        assert np.all(req[finite] <= np.broadcast_to(times, req.shape)[finite] - gates.lookahead
+                      + 1e-9)
+    assert any(np.isfinite(r).any() for r in gates.required)
+
+
+def test_plan_cli_writes_schedule_and_no_deconflict_switches_off(tmp_path: Path) -> None:
+    from doublecover.cracks.generator import demo_scenario
+
+    sc = demo_scenario(seed=1, n_robots=3)
+    scen = tmp_path / "scen.json"
+    scen.write_text(json.dumps(sc.to_dict()))
+    assert main(["plan", str(scen), "--planner", "lawnmower", "--out", str(tmp_path / "on")]) == 0
+    assert main(["plan", str(scen), "--planner", "lawnmower", "--no-deconflict",
+                 "--out", str(tmp_path / "off")]) == 0
+    on = json.loads((tmp_path / "on" / "metrics.json").read_text())
+    off = json.loads((tmp_path / "off" / "metrics.json").read_text())
+    plan_on = json.loads((tmp_path / "on" / "plan.json").read_text())
+    plan_off = json.loads((tmp_path / "off" / "plan.json").read_text())
+    assert "deconfliction" in plan_on["info"] and "deconfliction" not in plan_off["info"]
+    assert off["waiting_s"] == 0.0
+    assert all(s["mode"] != "wait" for r in plan_off["robots"] for s in r["segments"])
+    assert on["conflicts_timed"] <= off["conflicts_timed"]
+    assert on["conflicts_timed"] == 0 or plan_on["info"]["deconfliction"]["unresolved"] > 0
+    assert on["total_path_length_m"] == pytest.approx(off["total_path_length_m"])
+    assert on["task_time_s"] >= off["task_time_s"] - 1e-9
+    for d in ("on", "off"):
+        header = (tmp_path / d / "schedule.csv").read_text().splitlines()[0]
+        assert header == ",".join(SCHEDULE_COLUMNS)
+
+
+def test_deconfliction_settings_are_checked() -> None:
+    from doublecover.errors import InvalidScenarioError
+
+    with pytest.raises(InvalidScenarioError, match="dt"):
+        ScheduleSettings(dt=0.0)
+    with pytest.raises(InvalidScenarioError, match="safety distance"):
+        ScheduleSettings(safety_distance=-1.0)
+
+
+def test_simulation_runs_a_plan_with_waits() -> None:
+    from doublecover.control.result import WAIT
+    from doublecover.control.simulate import simulate_plan
+
+    a = RobotPath((Segment(Mode.EXPLORE, [(0.5, 1.5), (2.5, 1.5)]),))
+    b = RobotPath((Segment(Mode.EXPLORE, [(1.5, 0.4), (1.5, 2.6)]),))
+    out, rep = deconflict((a, b), ROBOT)
+    assert rep.waiting_s > 0
+    sc = Scenario(workspace=Scenario.rectangle(3.0, 3.0),
+                  cracks=CrackNetwork.from_lists([[(0.2, 0.2), (0.4, 0.2)]]),
+                  team=TeamParams(n_robots=2))
+    res = simulate_plan(Plan("test", sc, out))
+    assert res.completed
+    assert res.min_separation >= res.safety_distance - 1e-9
+    waiter = int(np.argmax([p.waiting for p in out]))
+    tr = res.robots[waiter]
+    waiting = tr.phase == WAIT
+    # It stands still for the wait (it starts there on time), and that is schedule
+    # holding, not avoidance.
+    assert waiting.sum() * res.dt == pytest.approx(out[waiter].waiting, abs=0.05)
+    k = np.flatnonzero(waiting)
+    assert np.allclose(tr.pose[k, :2], tr.pose[k[0], :2], atol=1e-12)
+    assert np.all(tr.holding[waiting])
+    m = res.metrics()
+    assert m["schedule_hold_time_s"] >= out[waiter].waiting - 0.05
+    assert m["avoidance_time_s"] == 0.0
