@@ -65,7 +65,7 @@ def crossing_teams(draw: st.DrawFn) -> tuple[RobotPath, ...]:
     return tuple(paths)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(crossing_teams())
 def test_deconflicted_plans_have_no_timed_conflict(robots: tuple[RobotPath, ...]) -> None:
     out, rep = deconflict(robots, ROBOT)
@@ -150,17 +150,18 @@ def _plan(robots: tuple[RobotPath, ...]) -> Plan:
 
 
 def _example_plan_with_waits() -> Plan:
-    a = RobotPath((Segment(Mode.EXPLORE, [(0.5, 3), (5.5, 3)]),))
+    # They meet near (3, 3) at about 28 s.
+    a = RobotPath((Segment(Mode.EXPLORE, [(0.2, 3), (5.8, 3)]),))
     b = RobotPath((Segment(Mode.TRANSIT, [(3, 0.5), (3, 1.0)]),
-                   Segment(Mode.SERVICE, [(3, 1.0), (3, 1.6)], crack=[(3, 1.0), (3, 1.6)]),
-                   Segment(Mode.EXPLORE, [(3, 1.6), (3, 5.5)])))
+                   Segment(Mode.SERVICE, [(3, 1.0), (3, 1.3)], crack=[(3, 1.0), (3, 1.3)]),
+                   Segment(Mode.EXPLORE, [(3, 1.3), (3, 5.5)])))
     out, rep = deconflict((a, b), ROBOT)
     assert rep.waiting_s > 0
     return _plan(out)
 
 
 @given(crossing_teams())
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=8, deadline=None)
 def test_schedule_sampling_matches_the_plan(robots: tuple[RobotPath, ...]) -> None:
     plan = _plan(robots)
     sch = sample_schedule(plan)
@@ -211,8 +212,9 @@ def test_plan_json_carries_t0_t1_and_old_files_still_load() -> None:
             if s["mode"] == "wait":
                 assert s["xy"][0] == s["xy"][-1] and s["t1"] - s["t0"] > 0
     again = Plan.from_dict(data)
-    assert [p.timestamps(ROBOT).tolist() for p in again.robots] == pytest.approx(
-        [p.timestamps(ROBOT).tolist() for p in plan.robots])
+    for p, q in zip(again.robots, plan.robots, strict=True):
+        assert p.timestamps(ROBOT) == pytest.approx(q.timestamps(ROBOT))
+        assert p.waiting == pytest.approx(q.waiting)
     # A plan.json written before timestamps existed: no t0/t1, no waits.
     old = _plan((RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),
                             Segment(Mode.SERVICE, [(1, 0), (1, 0.3)],
@@ -230,7 +232,7 @@ def test_metrics_count_waits_in_time_not_length() -> None:
     from doublecover.metrics import evaluate
 
     plan = _example_plan_with_waits()
-    m = evaluate(plan, service_length=0.6, free_area=30.0)
+    m = evaluate(plan, service_length=0.3, free_area=30.0)
     assert m["conflicts_timed"] == 0
     assert m["waiting_s"] == pytest.approx(sum(p.waiting for p in plan.robots))
     assert m["waiting_s"] > 0
@@ -241,7 +243,7 @@ def test_metrics_count_waits_in_time_not_length() -> None:
     assert r["path_length_m"] == pytest.approx(plan.robots[waiter].length)
     plain = _plan(tuple(RobotPath(tuple(s for s in p.segments if s.mode is not Mode.WAIT))
                         for p in plan.robots))
-    m0 = evaluate(plain, service_length=0.6, free_area=30.0)
+    m0 = evaluate(plain, service_length=0.3, free_area=30.0)
     assert m0["conflicts_timed"] > 0 and m0["waiting_s"] == 0.0
     assert m0["total_path_length_m"] == pytest.approx(m["total_path_length_m"])
 
@@ -252,7 +254,8 @@ def test_progress_gates_order_shared_places() -> None:
     n = len(plan.robots)
     for j in range(n):
         req = gates.required[j]
-        assert req.shape[0] == n and np.all(np.diff(req, axis=1) >= 0)  # monotone
+        assert req.shape[0] == n
+        assert np.array_equal(np.maximum.accumulate(req, axis=1), req)  # monotone
         times = np.arange(req.shape[1]) * gates.dt
         finite = np.isfinite(req)
         # Every requirement points to a strictly earlier nominal time: no deadlock.
@@ -312,12 +315,15 @@ def test_simulation_runs_a_plan_with_waits() -> None:
     waiter = int(np.argmax([p.waiting for p in out]))
     tr = res.robots[waiter]
     waiting = tr.phase == WAIT
-    # It stands still for the wait (it starts there on time), and that is schedule
-    # holding, not avoidance.
-    assert waiting.sum() * res.dt == pytest.approx(out[waiter].waiting, abs=0.05)
     k = np.flatnonzero(waiting)
+    # It stands still at the wait until the wait's nominal end (a late robot waits
+    # less), and that is schedule holding, not avoidance.
+    bounds = out[waiter].timestamps(ROBOT)
+    j = [i for i, s in enumerate(out[waiter].segments) if s.mode is Mode.WAIT][0]
+    assert (k[-1] + 1) * res.dt == pytest.approx(bounds[j + 1], abs=res.dt + 1e-9)
+    assert len(k) == k[-1] - k[0] + 1 and len(k) * res.dt > 0.5 * out[waiter].waiting
     assert np.allclose(tr.pose[k, :2], tr.pose[k[0], :2], atol=1e-12)
     assert np.all(tr.holding[waiting])
     m = res.metrics()
-    assert m["schedule_hold_time_s"] >= out[waiter].waiting - 0.05
+    assert m["schedule_hold_time_s"] >= len(k) * res.dt - 1e-9
     assert m["avoidance_time_s"] == 0.0

@@ -21,6 +21,9 @@ from doublecover.schedule.timing import (
 )
 from doublecover.trajectory import Mode, RobotPath, Segment
 
+#: Rounds of each greedy completion that judges a choice (bounds the pilot search).
+ROLLOUT_ROUNDS = 25
+
 
 @dataclass(frozen=True)
 class DeconflictionReport:
@@ -238,7 +241,7 @@ def _greedy(search: _Search, n: int, max_rounds: int, *, lookahead: bool) -> int
             for grown, wait, fix in options:
                 trial = search.copy()
                 trial.apply(fix)
-                _greedy(trial, n, max_rounds - rounds - 1, lookahead=False)
+                _greedy(trial, n, min(max_rounds - rounds - 1, ROLLOUT_ROUNDS), lookahead=False)
                 left = len(trial.conflicts())
                 scored.append((left, makespan(tuple(trial.paths), search.robot), grown, wait,
                                fix))

@@ -45,7 +45,7 @@ class ScheduleSettings:
     dt: float = 0.1
     safety_distance: float | None = None
     margin: float = 0.03
-    max_rounds: int = 400
+    max_rounds: int = 100
     max_wait: float | None = None
     leads: tuple[float, ...] = (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
     lookahead: bool = True
