@@ -81,7 +81,8 @@ def report(rows: list[dict], planners: list[str], command: str, total: int,
            settings: ScheduleSettings, distance: float) -> str:
     lines = ["# Plan-level deconfliction on the shared maps (2026-12-15)", "",
              machine_line(), "", f"Command: `{command}`", "",
-             f"{len({r['map'] for r in rows})} of {total} shared maps, N = 3, the paper's "
+             f"{len([r for r in rows if r['planner'] == planners[0]])} of {total} shared maps "
+             "(the gaussian sets Gaussian1 and Gaussian2 reuse file names), N = 3, the paper's "
              "4.7 m x 4.5 m site and robot.  Close approaches counted in nominal time every "
              f"{settings.dt} s at the simulator's safety distance {distance:.3f} m; the "
              f"deconfliction keeps {distance + settings.margin:.3f} m (margin "
