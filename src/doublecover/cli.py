@@ -210,23 +210,26 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
 
 
 def write_plan_outputs(plan: Any, files: dict[str, Path]) -> None:
-    """plan.json, metrics.json, plan.png and plan.geojson."""
+    """plan.json, metrics.json, plan.png, plan.geojson and schedule.csv."""
     from doublecover.plotting.plan import save_plan_figure
+    from doublecover.schedule import sample_schedule
 
     _write_text(files["plan.json"], plan.to_json())
+    _write_text(files["schedule.csv"], sample_schedule(plan).to_csv())
     _write_text(files["metrics.json"], _json_text(plan.metrics))
     _write_text(files["plan.geojson"], _json_text(plan.to_geojson()))
     save_plan_figure(plan, files["plan.png"])
 
 
-PLAN_FILES = ("plan.json", "metrics.json", "plan.png", "plan.geojson")
+PLAN_FILES = ("plan.json", "metrics.json", "plan.png", "plan.geojson", "schedule.csv")
 
 
 def _summary(m: dict[str, Any]) -> str:
     return (f"{m['planner']}: N = {m['n_robots']}, path {m['total_path_length_m']:.2f} m "
             f"(>= {m['lower_bound_path_m']:.2f}), task time {m['task_time_s']:.1f} s "
             f"(>= {m['lower_bound_time_s']:.1f}), sensor coverage {m['sensor_coverage']:.4f}, "
-            f"filling coverage {m['filling_coverage']:.4f}, conflicts {m['conflicts']}, "
+            f"filling coverage {m['filling_coverage']:.4f}, conflicts {m['conflicts']} "
+            f"(timed {m.get('conflicts_timed', 0)}, waiting {m.get('waiting_s', 0.0):.1f} s), "
             f"planned in {m['planning_time_s']:.2f} s")
 
 
@@ -248,14 +251,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if auto and k > 1:
         raise UserError(f"--sweep-angle auto plans the site whole, but it is cut into {k} "
                         "regions; give an angle, or --regions 1")
+    deconflict = False if args.no_deconflict else None
     if auto:
         result = plan_auto_angle(sc, planner=args.planner, seed=args.seed,
-                                 extra_timings=timings)
+                                 extra_timings=timings, deconflict=deconflict)
     elif k > 1:
         result = plan_regions(sc, planner=args.planner, seed=args.seed, regions=k,
                               jobs=args.jobs, scheduler=args.scheduler, extra_timings=timings)
     else:
-        result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings)
+        result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings,
+                      deconflict=deconflict)
     with _writing_into(Path(args.out)):
         write_plan_outputs(result, files)
     print(_summary(result.metrics))
@@ -443,6 +448,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="plan the regions on this Dask distributed scheduler instead "
                          "(same plan as --jobs)")
+    sp.add_argument("--no-deconflict", action="store_true",
+                    help="keep the plan's timing: no waits that keep robots apart "
+                         "(default: deconflict when N > 1)")
     common_plan(sp, None)
     sp.set_defaults(func=cmd_plan)
 
