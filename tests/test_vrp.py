@@ -79,9 +79,11 @@ def test_an_open_path_is_only_replaced_by_a_shorter_one(seed: int, p: int) -> No
 
 
 def _plan(sc: Scenario, planner: str, vrp: str | None) -> Plan:
+    """The plan as routed: the VRP's guarantee is on the objective before any
+    deconfliction waits (which the schedule stage adds to either plan alike)."""
     prep = prepare(sc)
     problem = dataclasses.replace(prep.problem, conditions=Conditions(vrp=vrp))
-    return plan(sc, planner=planner, prepared=Prepared(problem, prep.timings))
+    return plan(sc, planner=planner, prepared=Prepared(problem, prep.timings), deconflict=False)
 
 
 def _objective(p: Plan) -> float:

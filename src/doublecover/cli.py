@@ -458,6 +458,16 @@ def build_parser() -> argparse.ArgumentParser:
     common_plan(sp, "doublecover-demo")
     sp.set_defaults(func=cmd_demo, robots=3)
 
+    _add_tool_parsers(sub)
+
+    from doublecover.bench import add_bench_parser
+
+    add_bench_parser(sub)
+    return p
+
+
+def _add_tool_parsers(sub: Any) -> None:
+    """The subcommands that read or write one file: generate, show, report, simulate."""
     sp = sub.add_parser("generate", help="generate a synthetic crack map")
     sp.add_argument("--density", type=_finite_float, default=80.0,
                     help="density label as in the dataset, 35..100 (default: 80)")
@@ -491,11 +501,6 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--no-animation", action="store_true", help="skip the GIF")
     sp.add_argument("--force", action="store_true")
     sp.set_defaults(func=cmd_simulate)
-
-    from doublecover.bench import add_bench_parser
-
-    add_bench_parser(sub)
-    return p
 
 
 @contextlib.contextmanager

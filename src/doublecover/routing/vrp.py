@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -217,15 +218,17 @@ def solve_routes(D: np.ndarray, durations: np.ndarray, initial: Sequence[Route],
     sol = routing.SolveFromAssignmentWithParameters(seed, params)
     if sol is None:
         return None
-    out: list[Route] = []
-    for v in range(n_veh):
-        nodes: list[int] = []
-        k = sol.Value(routing.NextVar(routing.Start(v)))
-        while not routing.IsEnd(k):
-            nodes.append(manager.IndexToNode(k))
-            k = sol.Value(routing.NextVar(k))
-        out.append(_route(nodes))
-    return out
+    return [_route(_solved_nodes(routing, manager, sol, v)) for v in range(n_veh)]
+
+
+def _solved_nodes(routing: Any, manager: Any, sol: Any, vehicle: int) -> list[int]:
+    """The model nodes vehicle ``vehicle`` visits in the solution ``sol``, in order."""
+    nodes: list[int] = []
+    k = sol.Value(routing.NextVar(routing.Start(vehicle)))
+    while not routing.IsEnd(k):
+        nodes.append(manager.IndexToNode(k))
+        k = sol.Value(routing.NextVar(k))
+    return nodes
 
 
 def _seed_routes(chain: Chain, split: Split, D: np.ndarray, reorder: bool) -> list[Route]:
