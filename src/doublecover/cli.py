@@ -251,7 +251,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if auto and k > 1:
         raise UserError(f"--sweep-angle auto plans the site whole, but it is cut into {k} "
                         "regions; give an angle, or --regions 1")
-    deconflict = False if args.no_deconflict else None
+    deconflict = not args.no_deconflict
     if auto:
         result = plan_auto_angle(sc, planner=args.planner, seed=args.seed,
                                  extra_timings=timings, deconflict=deconflict)
@@ -274,7 +274,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
     sc = demo_scenario(seed=args.seed, n_robots=args.robots)
-    result = plan(sc, planner=args.planner, seed=args.seed)
+    result = plan(sc, planner=args.planner, seed=args.seed, deconflict=True)
     with _writing_into(Path(args.out)):
         write_plan_outputs(result, files)
     print(f"demo: a generated density-80 crack map on the paper's {PAPER_WORKSPACE[0]} m x "

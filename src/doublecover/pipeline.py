@@ -170,7 +170,7 @@ def candidate_sweep_angles(scenario: Scenario) -> list[float]:
 
 def plan_auto_angle(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
                     extra_timings: Mapping[str, float] | None = None,
-                    rank_with: str | None = "g-mscc", deconflict: bool | None = None) -> Plan:
+                    rank_with: str | None = "g-mscc", deconflict: bool = False) -> Plan:
     """:func:`plan` at the best of :func:`candidate_sweep_angles`.
 
     Each candidate angle is prepared and planned with ``rank_with`` (a fast
@@ -207,7 +207,7 @@ def _objective(p: Plan) -> float:
 
 def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
          extra_timings: Mapping[str, float] | None = None,
-         prepared: Prepared | None = None, deconflict: bool | None = None,
+         prepared: Prepared | None = None, deconflict: bool = False,
          schedule: ScheduleSettings | None = None) -> Plan:
     """Plan a double-coverage mission.
 
@@ -225,8 +225,12 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
         Reuse stages 2-6 from :func:`prepare` (benchmarks comparing planners).
     deconflict : bool, optional
         Insert waits so that no two robots come closer than the safety
-        distance in nominal time (:func:`doublecover.schedule.deconflict`);
-        default: on for more than one robot.  The report is ``info["deconfliction"]``.
+        distance in nominal time (:func:`doublecover.schedule.deconflict`),
+        when there is more than one robot.  Off by default in the library: it
+        costs up to seconds a plan (more than routing on small maps), and the
+        benchmarks compare planners on their routes; ``doublecover plan`` and
+        ``demo`` switch it on (``--no-deconflict`` off).  The report is
+        ``info["deconfliction"]``.
     schedule : ScheduleSettings, optional
         Sampling step, safety distance and margin of the deconfliction.
 
@@ -244,7 +248,7 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     timings = {**dict(extra_timings or {}), **prep.timings, "routing": t1 - t0}
     robots = _rotate_paths(result.robots, scenario.sweep_angle)
     info = dict(result.info)
-    if deconflict if deconflict is not None else scenario.team.n_robots > 1:
+    if deconflict and scenario.team.n_robots > 1:
         robots, report = deconflict_paths(robots, scenario.robot, settings=schedule)
         timings["schedule"] = time.perf_counter() - t1
         info["deconfliction"] = report.to_dict()
