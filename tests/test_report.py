@@ -150,9 +150,13 @@ def test_the_timeline_uses_t0_t1_and_shows_waits(planned: Path, tmp_path: Path) 
             timed.append({"mode": "wait", "speed": 0.0, "edge": None, "crack": None,
                           "xy": [p, p], "t0": clock, "t1": clock + 7.5})
             clock += 7.5
-        length = float(np.linalg.norm(np.diff(np.array(s["xy"]), axis=0), axis=1).sum())
-        timed.append({**s, "t0": clock, "t1": clock + length / s["speed"]})
-        clock += length / s["speed"]
+        if s["mode"] == "wait":  # the plan's own deconfliction waits: kept as they last
+            duration = s["t1"] - s["t0"]
+        else:
+            duration = float(np.linalg.norm(np.diff(np.array(s["xy"]), axis=0),
+                                            axis=1).sum()) / s["speed"]
+        timed.append({**s, "t0": clock, "t1": clock + duration})
+        clock += duration
     plan["robots"][0]["segments"] = timed
     folder = tmp_path / "timed"
     folder.mkdir()
@@ -161,8 +165,10 @@ def test_the_timeline_uses_t0_t1_and_shows_waits(planned: Path, tmp_path: Path) 
     page = parse(folder / "report.html")
     bars = [a for row, a in page.rects if row == 0]
     waits = [b for b in bars if b["data-mode"] == "wait"]
-    assert len(waits) == 1 and float(waits[0]["data-t1"] or 0) - float(
-        waits[0]["data-t0"] or 0) == pytest.approx(7.5)
+    own = sum(1 for s in segs if s["mode"] == "wait")
+    assert len(waits) == 1 + own
+    assert any(float(w["data-t1"] or 0) - float(w["data-t0"] or 0) == pytest.approx(7.5)
+               for w in waits)
     assert float(bars[-1]["data-t1"] or 0) == pytest.approx(clock)
     assert len(page.rows) == 3
     # No metrics.json beside it: only plan.json's facts; no files to link.

@@ -32,8 +32,7 @@ from pathlib import Path
 from string import Template
 from typing import Any
 
-from doublecover.errors import InvalidScenarioError
-from doublecover.trajectory import Mode, Plan
+from doublecover.trajectory import Mode, Plan, read_plan_json
 
 #: Colours of the timeline's modes; any other mode is drawn in :data:`OTHER_COLOR`.
 MODE_COLORS = {"explore": "#4c72b0", "service": "#d62728", "transit": "#9e9e9e",
@@ -70,27 +69,6 @@ class Span:
 
 
 # ---------------------------------------------------------------- reading
-
-def read_plan_json(path: str | Path) -> dict[str, Any]:
-    """The raw mapping of a plan.json, with one-line errors for unreadable input."""
-    p = Path(path)
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InvalidScenarioError(f"cannot read {p}: no such file") from None
-    except IsADirectoryError:
-        raise InvalidScenarioError(f"{p} is a folder, not a plan.json") from None
-    except UnicodeDecodeError:
-        raise InvalidScenarioError(f"{p} is not a UTF-8 text file") from None
-    except OSError as exc:
-        raise InvalidScenarioError(f"cannot read {p}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise InvalidScenarioError(
-            f"{p} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    if not isinstance(data, dict):
-        raise InvalidScenarioError(f"{p} is not a doublecover plan")
-    return data
-
 
 def _known_modes_only(data: Mapping[str, Any]) -> dict[str, Any]:
     """The plan with segments of modes :class:`Mode` does not know (and zero-length

@@ -289,17 +289,7 @@ class Plan:
 
     @classmethod
     def from_file(cls, path: str | Path) -> Plan:
-        p = Path(path)
-        try:
-            data = json.loads(p.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise InvalidScenarioError(f"cannot read {p}: {exc.strerror or exc}") from None
-        except json.JSONDecodeError as exc:
-            raise InvalidScenarioError(
-                f"{p} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-        if not isinstance(data, dict):
-            raise InvalidScenarioError(f"{p} is not a doublecover plan")
-        return cls.from_dict(data)
+        return cls.from_dict(read_plan_json(path))
 
 
 def check_finite(robots: Sequence[RobotPath]) -> None:
@@ -320,3 +310,24 @@ def check_finite(robots: Sequence[RobotPath]) -> None:
                     raise InvalidScenarioError(
                         f"robot {i + 1} of {n}, segment {k + 1}: {what} point {row + 1} is not "
                         f"finite ({', '.join(f'{v:g}' for v in np.ravel(xy[row]))})")
+
+
+def read_plan_json(path: str | Path) -> dict[str, Any]:
+    """The raw mapping of a plan.json, with one-line errors for unreadable input."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InvalidScenarioError(f"cannot read {p}: no such file") from None
+    except IsADirectoryError:
+        raise InvalidScenarioError(f"{p} is a folder, not a plan.json") from None
+    except UnicodeDecodeError:
+        raise InvalidScenarioError(f"{p} is not a UTF-8 text file") from None
+    except OSError as exc:
+        raise InvalidScenarioError(f"cannot read {p}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise InvalidScenarioError(
+            f"{p} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    if not isinstance(data, dict):
+        raise InvalidScenarioError(f"{p} is not a doublecover plan")
+    return data
