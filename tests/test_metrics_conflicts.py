@@ -11,7 +11,8 @@ from doublecover.metrics import conflicts, count_crossings
 from doublecover.trajectory import Mode, RobotPath, Segment
 from strategies import small_polylines
 
-MODES = list(Mode)
+# Waits stand at one point: they cross nothing and cannot be drawn as polylines.
+MODES = [m for m in Mode if m is not Mode.WAIT]
 
 
 def _every_pair(robots, modes):
