@@ -6,11 +6,19 @@ Helpers that test modules import live in their own modules
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from shared_maps import SKIP_REASON, shared_dir
+
+# CI runs the property tests on Hypothesis's fixed example sequence, so a red run
+# means a change broke something, not that this run drew a new rare example; a
+# local ``python -m pytest`` keeps drawing fresh examples (and finds new bugs).
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
 @pytest.fixture(scope="session")

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString, Polygon, box
 
 from doublecover.cracks.generator import DATASET_SIGMA, generate_crack_network
+from doublecover.cracks.graph import COINCIDENT_RUN, COINCIDENT_TOL
 from doublecover.scenario import PAPER_WORKSPACE, CrackNetwork
 
 WORKSPACE: Polygon = box(0.0, 0.0, *PAPER_WORKSPACE)
@@ -47,9 +48,9 @@ def smooth_polylines(draw: st.DrawFn, workspace: Polygon = WORKSPACE, *,
     xy = p0 + np.concatenate(([[0.0, 0.0]], np.cumsum(
         step * np.column_stack((np.cos(theta), np.sin(theta))), axis=0)))
     xy = _clip_walk(xy, lo, hi)
-    if len(xy) < 3:
-        xy = np.array([p0, p0 + [0.03, 0.01], p0 + [0.06, 0.0]])
-        xy = np.clip(xy, lo, hi)
+    if len(xy) < 3:  # a short bent crack from p0, moved in so clipping cannot fold it
+        q0 = np.clip(p0, lo, hi - [0.06, 0.01])
+        xy = np.array([q0, q0 + [0.03, 0.01], q0 + [0.06, 0.0]])
     return xy
 
 
@@ -79,8 +80,15 @@ def raw_networks(draw: st.DrawFn, workspace: Polygon = WORKSPACE,
 
 
 def _overlaps(p: np.ndarray, q: np.ndarray) -> bool:
-    inter = LineString(p).intersection(LineString(q))
-    return bool(inter.length > 0)
+    """Whether ``p`` runs along ``q`` as the library refuses it (the same crack drawn
+    twice: within ``COINCIDENT_TOL`` of ``q`` for more than ``COINCIDENT_RUN``)."""
+    a, b = LineString(p), LineString(q)
+    if a.intersection(b).length > 0:
+        return True
+    if a.distance(b) > COINCIDENT_TOL:
+        return False
+    halo = b.buffer(COINCIDENT_TOL, quad_segs=2)
+    return bool(a.intersection(halo).length > COINCIDENT_RUN)
 
 
 @st.composite
@@ -130,7 +138,9 @@ def mosaic_sites(draw: st.DrawFn, *, tile: float = 1.5) -> tuple[Polygon, CrackN
             polylines += [p + np.array([i * tile, j * tile]) for p in net.polylines]
     for _ in range(draw(st.integers(0, 2))):
         y0, y1 = (draw(st.floats(0.1, ky * tile - 0.1)) for _ in range(2))
-        polylines.append(np.array([[0.05, y0], [kx * tile - 0.05, y1]]))
+        line = np.array([[0.05, y0], [kx * tile - 0.05, y1]])
+        if not any(_overlaps(line, p) for p in polylines):  # not the same crack twice
+            polylines.append(line)
     return box(0.0, 0.0, kx * tile, ky * tile), CrackNetwork(tuple(polylines))
 
 
