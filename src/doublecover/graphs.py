@@ -171,7 +171,7 @@ def build_global_graphs(decomposition: Decomposition, crack_graph: CrackGraph, *
         raise InfeasiblePlanError("nothing to cover: no cells and no crack edges")
 
     bridges = _connect_components(sim, workspace)
-    transits = bridges + _match_odd_vertices(sim, workspace, extra=[(u, v) for u, v, _ in bridges])
+    transits = bridges + match_odd_vertices(sim, workspace, extra=[(u, v) for u, v, _ in bridges])
     for u, v, geom in transits:
         data = dict(id=next_id, kind=TRANSIT, length=polyline_length(geom), geometry=geom)
         sim.add_edge(u, v, **data)
@@ -312,7 +312,7 @@ EXACT_MATCHING_MAX = 80
 MATCHING_NEIGHBOURS = 12
 
 
-def _match_odd_vertices(sim: nx.MultiGraph, workspace: Polygon,
+def match_odd_vertices(sim: nx.MultiGraph, workspace: Polygon,
                         extra: list[tuple[int, int]] | None = None
                         ) -> list[tuple[int, int, np.ndarray]]:
     """Minimum-weight perfect matching of odd vertices on free-space path lengths.

@@ -21,7 +21,7 @@ from shapely.geometry import Polygon
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import CrackNetwork
 
-__all__: list[str] = []
+__all__ = ["read_geojson_cracks", "read_geojson_site", "GeoSite"]
 
 #: Deepest nesting of GeoJSON objects (FeatureCollection > Feature > geometry).
 _MAX_GEOJSON_DEPTH = 8
@@ -67,7 +67,7 @@ def _load_json(path: Path) -> Any:
             "Features holding LineStrings needs 3 levels)") from None
 
 
-def _read_geojson(path: Path) -> CrackNetwork:
+def read_geojson_cracks(path: Path) -> CrackNetwork:
     """The cracks of a GeoJSON map (refusing one that also holds a site or obstacles)."""
     site = read_geojson_site(path)
     if site.site is not None or site.obstacles:

@@ -34,7 +34,7 @@ from typing import Any
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
-from doublecover.cracks.geojson import _read_geojson, read_geojson_site
+from doublecover.cracks.geojson import read_geojson_cracks, read_geojson_site
 from doublecover.cracks.raster import (
     _IMAGE_SUFFIXES,
     _MAT_SUFFIXES,
@@ -123,7 +123,7 @@ def load_crack_map(
     if workspace is not None:
         _check_workspace(workspace)
     if suffix in _GEOJSON_SUFFIXES:
-        net = _read_geojson(p)
+        net = read_geojson_cracks(p)
         return net, workspace if workspace is not None else box(0.0, 0.0, *PAPER_WORKSPACE)
     if suffix not in _IMAGE_SUFFIXES | _MAT_SUFFIXES | _NPY_SUFFIXES:
         raise InvalidScenarioError(
@@ -206,11 +206,11 @@ def mask_obstacles(path: Path, shape: tuple[int, ...], frame: RasterFrame
     import numpy as np
     import shapely
 
-    from doublecover.cracks.raster import _read_image_grey
+    from doublecover.cracks.raster import read_image_grey
 
     if not path.exists():
         raise InvalidScenarioError(f"cannot read obstacle mask {path}: no such file")
-    grey = np.asarray(_read_image_grey(path))
+    grey = np.asarray(read_image_grey(path))
     if grey.shape[:2] != tuple(shape[:2]):
         raise InvalidScenarioError(
             f"the obstacle mask {path.name} is {grey.shape[1]} x {grey.shape[0]} px, the crack "

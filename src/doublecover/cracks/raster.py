@@ -54,7 +54,7 @@ import numpy as np
 from shapely.geometry import Polygon, box
 
 from doublecover.cracks.pixels import Components, components, skeleton_graph
-from doublecover.cracks.skeleton import _contract_junction_clusters, _prune, _trace_paths
+from doublecover.cracks.skeleton import contract_junction_clusters, prune_spurs, trace_paths
 from doublecover.cracks.tiles import skeleton_pixels
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import (
@@ -69,7 +69,8 @@ from doublecover.scenario import (
 )
 
 __all__ = ["check_crack_mask", "frame_for", "raster_to_network", "read_raster_mask",
-           "RasterFrame", "DEFAULT_MIN_SPUR", "MAX_LARGE_IMAGE_PIXELS"]
+           "read_image_grey", "RasterFrame", "DEFAULT_MIN_SPUR",
+           "MAX_LARGE_IMAGE_PIXELS"]
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}
 _MAT_SUFFIXES = {".mat"}
@@ -129,7 +130,7 @@ def read_raster_mask(path: Path, *, large_image: bool = False) -> np.ndarray:
     if suffix in _NPY_SUFFIXES:
         return _read_npy(path)
     limit = MAX_LARGE_IMAGE_PIXELS if large_image else MAX_IMAGE_PIXELS
-    return _image_mask(_read_image_grey(path, limit), path.name)
+    return _image_mask(read_image_grey(path, limit), path.name)
 
 
 def _read_npy(path: Path) -> np.ndarray:
@@ -147,7 +148,7 @@ def _read_npy(path: Path) -> np.ndarray:
     return arr
 
 
-def _read_image_grey(path: Path, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
+def read_image_grey(path: Path, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
     """The image as uint8 grey levels, or as bool (True = white) for a 1-bit image."""
     from PIL import Image, UnidentifiedImageError
 
@@ -389,10 +390,10 @@ def raster_to_network(
         raise InvalidScenarioError(f"empty map: {name} has no crack longer than one pixel")
     graph = skeleton_graph(lin, mask.shape)
     rows, cols = np.divmod(lin, mask.shape[1])
-    paths = _trace_paths(graph.indptr, graph.indices, len(rows))
+    paths = trace_paths(graph.indptr, graph.indices, len(rows))
     pix = np.column_stack((rows, cols)).astype(float)
-    paths, pix = _contract_junction_clusters(paths, pix)
-    paths = _prune(paths, pix, min_spur / frame.scale)
+    paths, pix = contract_junction_clusters(paths, pix)
+    paths = prune_spurs(paths, pix, min_spur / frame.scale)
     if not paths:
         raise InvalidScenarioError(
             f"empty map: {name} has no crack longer than min_spur = {min_spur} m")

@@ -14,10 +14,10 @@ from collections.abc import Callable, Iterator
 import numba
 import numpy as np
 
-__all__: list[str] = []
+__all__ = ["contract_junction_clusters", "prune_spurs", "trace_paths"]
 
 
-def _trace_paths(indptr: np.ndarray, indices: np.ndarray, n: int) -> list[list[int]]:
+def trace_paths(indptr: np.ndarray, indices: np.ndarray, n: int) -> list[list[int]]:
     """Paths of a pixel graph between nodes of degree != 2, then isolated cycles.
 
     Paths start at the nodes of degree != 2 in index order, along each of
@@ -86,7 +86,7 @@ def _trace_kernel(indptr: np.ndarray, indices: np.ndarray, n: int
     return nodes[:n_nodes], starts[:n_paths + 1]
 
 
-def _contract_junction_clusters(paths: list[list[int]], pix: np.ndarray,
+def contract_junction_clusters(paths: list[list[int]], pix: np.ndarray,
                                 max_px: float = 3.0) -> tuple[list[list[int]], np.ndarray]:
     """Merge junctions joined by paths of at most ``max_px`` px into one node.
 
@@ -163,7 +163,7 @@ def _path_length(pix: np.ndarray, path: list[int]) -> float:
     return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
-def _prune(paths: list[list[int]], pix: np.ndarray, min_len_px: float) -> list[list[int]]:
+def prune_spurs(paths: list[list[int]], pix: np.ndarray, min_len_px: float) -> list[list[int]]:
     """Remove short spurs and fragments, merging degree-2 chains after each round."""
     paths = [p for p in paths if len(p) >= 2]
     while True:

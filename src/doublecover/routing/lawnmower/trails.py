@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import networkx as nx
 
-from doublecover.graphs import CRACK, _match_odd_vertices
+from doublecover.graphs import CRACK, match_odd_vertices
 from doublecover.routing import PlanningProblem
 from doublecover.routing.lawnmower.pieces import Piece
 from doublecover.trajectory import Mode, Segment
@@ -33,7 +33,7 @@ def crack_trails(problem: PlanningProblem, edges: Sequence[int]) -> list[Piece]:
         for n in (e.u, e.v):
             g.add_node(n, pos=cg.nodes[n])
         g.add_edge(e.u, e.v, key=k, kind=CRACK)
-    for i, (u, v, _) in enumerate(_match_odd_vertices(g, problem.workspace)):
+    for i, (u, v, _) in enumerate(match_odd_vertices(g, problem.workspace)):
         g.add_edge(u, v, key=-1 - i, kind="transit")
     out: list[Piece] = []
     for comp in sorted((sorted(c) for c in nx.connected_components(g)), key=lambda c: c[0]):
