@@ -48,7 +48,7 @@ def run_map(path: Path, planners: list[str], settings: ScheduleSettings) -> list
         p = plan(sc, planner=name, prepared=prep, deconflict=False)
         before = timed_conflicts(p.robots, robot, distance=d, dt=settings.dt)
         t0 = time.perf_counter()
-        robots, rep = deconflict(p.robots, robot, settings=settings)
+        robots, rep = deconflict(p.robots, robot, settings=settings, space=sc.centre_space)
         took = time.perf_counter() - t0
         after = timed_conflicts(robots, robot, distance=d, dt=settings.dt)
         m0, m1 = makespan(p.robots, robot), makespan(robots, robot)

@@ -249,7 +249,8 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     robots = _rotate_paths(result.robots, scenario.sweep_angle)
     info = dict(result.info)
     if deconflict and scenario.team.n_robots > 1:
-        robots, report = deconflict_paths(robots, scenario.robot, settings=schedule)
+        robots, report = deconflict_paths(robots, scenario.robot, settings=schedule,
+                                          space=scenario.centre_space)
         timings["schedule"] = time.perf_counter() - t1
         info["deconfliction"] = report.to_dict()
     out = Plan(planner=planner, scenario=scenario, robots=robots,

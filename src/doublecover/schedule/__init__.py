@@ -28,12 +28,8 @@ be deconflicted by waiting.
 must pass the places they share.
 """
 
-from doublecover.schedule.deconfliction import (
-    DeconflictionReport,
-    deconflict,
-    insert_wait,
-    split_segment,
-)
+from doublecover.schedule.deconfliction import DeconflictionReport, deconflict
+from doublecover.schedule.edits import insert_pullover, insert_wait, split_segment
 from doublecover.schedule.gates import ProgressGates, progress_gates
 from doublecover.schedule.sampling import SCHEDULE_COLUMNS, Schedule, sample_schedule
 from doublecover.schedule.timing import (
@@ -47,6 +43,7 @@ from doublecover.schedule.timing import (
 
 __all__ = [
     "SCHEDULE_COLUMNS", "Conflict", "DeconflictionReport", "ProgressGates", "Schedule",
-    "ScheduleSettings", "Timeline", "deconflict", "insert_wait", "makespan", "progress_gates",
-    "sample_schedule", "schedule_safety_distance", "split_segment", "timed_conflicts",
+    "ScheduleSettings", "Timeline", "deconflict", "insert_pullover", "insert_wait", "makespan",
+    "progress_gates", "sample_schedule", "schedule_safety_distance", "split_segment",
+    "timed_conflicts",
 ]
