@@ -6,8 +6,11 @@ to the paper's 4.7 m x 4.5 m site, N = 3: plan with ``hcmr`` and with
 :func:`doublecover.schedule.deconflict` on each plan and report close
 approaches in nominal time before and after (``conflicts_timed``, at the
 simulator's safety distance), the makespan growth and the inserted waiting.
-Prints one line per map and planner and the summary; ``--report`` writes the
-Markdown report.
+Maps are keyed by their path under the crack-map folder (the two gaussian
+sets reuse file names).  Deconfliction may pull a robot over beside its path
+inside the site's free space (``space=scenario.centre_space``, as the
+pipeline does).  Prints one line per map and planner and the summary;
+``--report`` writes the Markdown report.
 
     python benchmarks/bench_schedule.py [--limit K] [--planners hcmr lawnmower]
         [--report benchmarks/results/schedule-2026-12-15.md]
@@ -36,6 +39,13 @@ from doublecover.schedule import (
 )
 
 
+def map_key(path: Path) -> str:
+    """The map's path under the crack-map folder without suffix, e.g.
+    ``gaussian/Gaussian2/myCrackGauss_s20_50``: unique, where the file name is not
+    (the gaussian sets Gaussian1 and Gaussian2 reuse file names)."""
+    return path.relative_to(crackmaps_dir()).with_suffix("").as_posix()
+
+
 def run_map(path: Path, planners: list[str], settings: ScheduleSettings) -> list[dict]:
     ws = Scenario.rectangle(4.7, 4.5)
     cracks, ws = load_crack_map(path, workspace=ws, min_spur=0.069)
@@ -52,11 +62,13 @@ def run_map(path: Path, planners: list[str], settings: ScheduleSettings) -> list
         took = time.perf_counter() - t0
         after = timed_conflicts(robots, robot, distance=d, dt=settings.dt)
         m0, m1 = makespan(p.robots, robot), makespan(robots, robot)
-        rows.append({"map": path.stem, "planner": name, "before": len(before),
+        rows.append({"map": map_key(path), "planner": name, "before": len(before),
                      "after": len(after), "makespan_s": m0, "makespan_after_s": m1,
                      "growth": (m1 - m0) / m0 if m0 > 0 else 0.0, "waiting_s": rep.waiting_s,
                      "rounds": rep.rounds, "fallback": rep.fallback_rounds,
-                     "unresolved": rep.unresolved, "time_s": took})
+                     "unresolved": rep.unresolved, "pullovers": rep.pullovers,
+                     "added_length_m": rep.pullover_length_m,
+                     "time_s": took})
     return rows
 
 
@@ -73,6 +85,7 @@ def summary(rows: list[dict], planner: str) -> dict[str, float]:
             "waiting_mean_s": statistics.fmean(x["waiting_s"] for x in r),
             "waiting_max_s": max(x["waiting_s"] for x in r),
             "fallback_maps": sum(x["fallback"] > 0 for x in r),
+            "pullover_maps": sum(x.get("pullovers", 0) > 0 for x in r),
             "time_mean_s": statistics.fmean(x["time_s"] for x in r),
             "time_max_s": max(x["time_s"] for x in r)}
 
@@ -81,15 +94,17 @@ def report(rows: list[dict], planners: list[str], command: str, total: int,
            settings: ScheduleSettings, distance: float) -> str:
     lines = ["# Plan-level deconfliction on the shared maps (2026-12-15)", "",
              machine_line(), "", f"Command: `{command}`", "",
-             f"{len([r for r in rows if r['planner'] == planners[0]])} of {total} shared maps "
-             "(the gaussian sets Gaussian1 and Gaussian2 reuse file names), N = 3, the paper's "
+             f"{len({r['map'] for r in rows if r['planner'] == planners[0]})} of {total} shared "
+             "maps (keyed by folder and name: Gaussian1 and Gaussian2 reuse file names), N = 3, "
+             "the paper's "
              "4.7 m x 4.5 m site and robot.  Close approaches counted in nominal time every "
              f"{settings.dt} s at the simulator's safety distance {distance:.3f} m; the "
              f"deconfliction keeps {distance + settings.margin:.3f} m (margin "
              f"{settings.margin} m).  Makespan = slowest robot's nominal finishing time.", "",
              "| planner | maps | conflicts_timed before (maps) | after (maps) | makespan growth "
-             "mean | max | waiting mean [s] | max [s] | fallback maps | deconflict time mean "
-             "[s] | max [s] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "mean | max | waiting mean [s] | max [s] | fallback maps | pull-over maps | "
+             "deconflict time mean [s] | max [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in planners:
         s = summary(rows, name)
         if s:
@@ -98,15 +113,16 @@ def report(rows: list[dict], planners: list[str], command: str, total: int,
                 f" | {s['after_total']} ({s['maps_with_conflicts_after']}) | "
                 f"{100 * s['growth_mean']:.2f} % | {100 * s['growth_max']:.2f} % | "
                 f"{s['waiting_mean_s']:.1f} | {s['waiting_max_s']:.1f} | {s['fallback_maps']} | "
-                f"{s['time_mean_s']:.2f} | {s['time_max_s']:.2f} |")
+                f"{s['pullover_maps']} | {s['time_mean_s']:.2f} | {s['time_max_s']:.2f} |")
     lines += ["", "## Per map", "",
               "| map | planner | before | after | makespan [s] | after [s] | growth | "
-              "waiting [s] | rounds | fallback |", "|---|---|---|---|---|---|---|---|---|---|"]
+              "waiting [s] | rounds | fallback | pull-overs | time [s] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['map']} | {r['planner']} | {r['before']} | {r['after']} | "
                      f"{r['makespan_s']:.1f} | {r['makespan_after_s']:.1f} | "
                      f"{100 * r['growth']:.2f} % | {r['waiting_s']:.1f} | {r['rounds']} | "
-                     f"{r['fallback']} |")
+                     f"{r['fallback']} | {r.get('pullovers', 0)} | {r['time_s']:.2f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -58,6 +58,10 @@ class DeconflictionReport:
         Close approaches (with the margin) left; 0 unless waits cannot help.
     distance : float
         Distance kept: the safety distance plus the margin [m].
+    pullovers : int
+        Waits beside the path (a robot drove off its path to let others pass).
+    pullover_length_m : float
+        Path length the pull-overs added, there and back [m].
     """
 
     waiting_s: float
@@ -67,12 +71,15 @@ class DeconflictionReport:
     fallback_rounds: int
     unresolved: int
     distance: float
+    pullovers: int = 0
+    pullover_length_m: float = 0.0
 
     def to_dict(self) -> dict[str, float | int]:
         return {"waiting_s": self.waiting_s, "makespan_before_s": self.makespan_before_s,
                 "makespan_after_s": self.makespan_after_s, "rounds": self.rounds,
                 "fallback_rounds": self.fallback_rounds, "unresolved": self.unresolved,
-                "distance_m": self.distance}
+                "distance_m": self.distance, "pullovers": self.pullovers,
+                "pullover_length_m": self.pullover_length_m}
 
 
 @dataclass(frozen=True)
@@ -99,6 +106,7 @@ class _Search:
                  distance: float, depots: np.ndarray, space: BaseGeometry | None = None) -> None:
         self.paths = paths
         self.space = space
+        self.pulls = 0
         self.robot = robot
         self.s = settings
         self.d = distance
@@ -134,8 +142,10 @@ class _Search:
         out.add(0.0)  # a later departure
         return sorted(out, reverse=True)
 
-    def shift(self, y: int, others: list[int], t_s: float, t_end: float) -> int | None:
-        """Smallest number of steps robot ``y`` waits at ``t_s`` to pass ``t_end`` clear.
+    def shift(self, y: int, others: list[int], t_s: float, t_end: float,
+              cap: int | None = None) -> int | None:
+        """Smallest number of steps robot ``y`` waits at ``t_s`` to pass ``t_end`` clear
+        (at most ``cap`` steps, when given).
 
         Shifts are searched in growing windows (most waits are short), and in
         each window only the other robots' samples within the safety distance
@@ -145,6 +155,8 @@ class _Search:
         line = self.lines[y]
         n_rows = int(math.ceil(max(t_end - t_s, 0.0) / dt)) + 2
         n_k = int(math.ceil(self.max_wait / dt))
+        if cap is not None:
+            n_k = min(n_k, cap)
         taus = t_s + dt * np.arange(n_rows)
         py = line.at(taus)
         rows = np.flatnonzero(~self.exempt.mask(line, taus, py))
@@ -209,7 +221,8 @@ class _Search:
     def best_fix(self, y: int, others: list[int], c: Conflict) -> _Fix | None:
         best: _Fix | None = None
         for t_s in self.starts(y, c.t_start):
-            k = self.shift(y, others, t_s, c.t_end)
+            cap = None if best is None else int(round(best.wait / self.s.dt)) - 1
+            k = self.shift(y, others, t_s, c.t_end, cap)
             if k is not None and (best is None or k * self.s.dt < best.wait - 1e-9):
                 best = _Fix(y, t_s, k * self.s.dt)
         return best
@@ -220,6 +233,7 @@ class _Search:
             self.update(fix.robot, insert_wait(path, self.robot, fix.at, fix.wait))
         else:
             self.update(fix.robot, insert_pullover(path, self.robot, fix.at, fix.point, fix.wait))
+            self.pulls += 1
 
     def clear(self, line: Timeline, others: list[int], t0: float, t1: float) -> bool:
         """No other robot within the distance of ``line`` on [t0, t1], sampled every dt."""
@@ -246,8 +260,9 @@ class _Search:
         if self.space is None or not self.paths[y].segments:
             return None
         dt, v = self.s.dt, self.robot.v_e
-        best: _Fix | None = None
+        n_k = int(math.ceil(self.max_wait / dt))
         bounds = self.paths[y].timestamps(self.robot)
+        best: _Fix | None = None
         for t_s in self.starts(y, c.t_start):
             k_seg = int(np.clip(np.searchsorted(bounds, t_s, side="right") - 1, 0,
                                 len(self.paths[y].segments) - 1))
@@ -255,51 +270,78 @@ class _Search:
                 t_s = float(bounds[k_seg])  # a pull-over goes before a wait, never into it
             a = self.lines[y].at(np.array([t_s]))[0]
             pts = a + PULL_OFFSETS
-            ok = shapely.covers(self.space, shapely.linestrings(
+            inside = shapely.covers(self.space, shapely.linestrings(
                 np.stack([np.broadcast_to(a, pts.shape), pts], axis=1)))
-            for p, rho in zip(pts[ok], PULL_OFFSET_RADII[ok], strict=True):
-                trip = int(math.ceil(2.0 * rho / v / dt))  # steps there and back
-                k = self._pull_shift(y, others, t_s, c.t_end, p, trip)
-                if k is None or (best is not None and k * dt >= best.delay - 1e-9):
+            trips = np.ceil(2.0 * PULL_OFFSET_RADII / v / dt).astype(int)
+            limits = self._standing_limits(others, t_s, pts, n_k)
+            shifts = _Shifts(self, y, others, t_s, c.t_end)
+            for i in np.flatnonzero(inside & (limits >= trips)):
+                cap = n_k if best is None else min(n_k, int(best.delay / dt - 1e-9))
+                k = shifts.first_free(int(trips[i]), min(int(limits[i]), cap))
+                if k is None:
                     continue
-                fix = _Fix(y, t_s, k * dt - 2.0 * rho / v, (float(p[0]), float(p[1])), k * dt)
-                trial = Timeline.of(insert_pullover(self.paths[y], self.robot, t_s, p, fix.wait),
-                                    self.robot)
+                rho = float(PULL_OFFSET_RADII[i])
+                fix = _Fix(y, t_s, k * dt - 2.0 * rho / v, (float(pts[i, 0]), float(pts[i, 1])),
+                           k * dt)
+                trial = Timeline.of(insert_pullover(self.paths[y], self.robot, t_s, pts[i],
+                                                    fix.wait), self.robot)
                 if self.clear(trial, others, t_s, c.t_end + k * dt + dt):
                     best = fix
         return best
 
-    def _pull_shift(self, y: int, others: list[int], t_s: float, t_end: float, p: np.ndarray,
-                    trip: int) -> int | None:
-        """Smallest shift [steps] of ``y``'s stretch from ``t_s`` that is clear, with ``y``
-        standing at ``p`` meanwhile (at least ``trip`` steps, for the drive)."""
-        dt = self.s.dt
-        line = self.lines[y]
-        if not self.clear(Timeline(np.array([t_s, t_s + 1.0]), np.vstack([p, p]), t_s, t_s),
-                          others, t_s, t_s + trip * dt):
-            return None
-        n_k = min(int(math.ceil(self.max_wait / dt)),
-                  trip + self._standing_limit(others, t_s + trip * dt, p,
-                                              int(math.ceil(self.max_wait / dt))))
-        n_rows = int(math.ceil(max(t_end - t_s, 0.0) / dt)) + 2
-        taus = t_s + dt * np.arange(n_rows)
-        py = line.at(taus)
-        rows = np.flatnonzero(~self.exempt.mask(line, taus, py))
-        if len(rows) == 0:
-            return trip if trip <= n_k else None
-        box = (py[rows].min(axis=0) - self.d, py[rows].max(axis=0) + self.d)
-        k0, width = trip, SHIFT_WINDOW
-        tree = cKDTree(py[rows])
-        while k0 <= n_k:
-            k1 = min(n_k, k0 + width - 1)
-            ok = np.flatnonzero(~self._window_bad(others, t_s, n_rows, rows, tree, k0, k1, box))
-            if len(ok):
-                return k0 + int(ok[0])
-            k0, width = k1 + 1, 2 * width
-        return None
+    def _standing_limits(self, others: list[int], t_s: float, pts: np.ndarray,
+                         n_k: int) -> np.ndarray:
+        """Per point, the steps from ``t_s`` before another robot comes within the distance."""
+        m = np.arange(n_k + 1)
+        cols = t_s + self.s.dt * m
+        limits = np.full(len(pts), n_k)
+        for o in others:
+            lo = self.lines[o]
+            po = lo.at(cols)
+            ok = ~self.exempt.mask(lo, cols, po)
+            gap = po[None, ok, :] - pts[:, None, :]
+            hit = np.hypot(gap[..., 0], gap[..., 1]) < self.d
+            first = np.where(hit.any(axis=1), m[ok][np.argmax(hit, axis=1)] - 1, n_k)
+            limits = np.minimum(limits, first)
+        return limits
 
     def conflicts(self) -> list[Conflict]:
         return timed_conflicts(tuple(self.paths), self.robot, distance=self.d, dt=self.s.dt)
+
+
+class _Shifts:
+    """Which shifts of one robot's stretch ``[t_s, t_end]`` are clear of ``others``,
+    computed window by window as the pull-over search asks for them."""
+
+    def __init__(self, search: _Search, y: int, others: list[int], t_s: float,
+                 t_end: float) -> None:
+        dt = search.s.dt
+        line = search.lines[y]
+        self.search, self.others, self.t_s = search, others, t_s
+        self.n_rows = int(math.ceil(max(t_end - t_s, 0.0) / dt)) + 2
+        py = line.at(t_s + dt * np.arange(self.n_rows))
+        self.rows = np.flatnonzero(~search.exempt.mask(line, t_s + dt * np.arange(self.n_rows),
+                                                       py))
+        self.tree = cKDTree(py[self.rows]) if len(self.rows) else None
+        d = search.d
+        self.box = ((py[self.rows].min(axis=0) - d, py[self.rows].max(axis=0) + d)
+                    if len(self.rows) else (py[0], py[0]))
+        self.bad = np.zeros(0, dtype=bool)  # shifts 0 .. len - 1 known
+
+    def first_free(self, lo: int, hi: int) -> int | None:
+        """The smallest clear shift in ``[lo, hi]`` [steps], or None."""
+        k = lo
+        while k <= hi:
+            if k >= len(self.bad):
+                k1 = max(len(self.bad) + SHIFT_WINDOW, 2 * len(self.bad))
+                more = self.search._window_bad(self.others, self.t_s, self.n_rows, self.rows,
+                                               self.tree, len(self.bad), k1 - 1, self.box)
+                self.bad = np.concatenate([self.bad, more])
+            free = np.flatnonzero(~self.bad[k:min(hi + 1, len(self.bad))])
+            if len(free):
+                return k + int(free[0])
+            k = len(self.bad)
+        return None
 
 
 def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
@@ -343,23 +385,29 @@ def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     search = _Search(list(robots), robot, s, d, depot_points(robots, d), space)
     rounds = _greedy(search, len(robots), s.max_rounds, lookahead=s.lookahead)
     fallback = _priority_fallback(search, len(robots)) if search.conflicts() else 0
+    if not any(p.waiting > 0 for p in robots):
+        _compact(search)
     out = tuple(search.paths)
     report = DeconflictionReport(
         waiting_s=float(sum(p.waiting for p in out) - sum(p.waiting for p in robots)),
         makespan_before_s=before, makespan_after_s=makespan(out, robot), rounds=rounds,
-        fallback_rounds=fallback, unresolved=len(search.conflicts()), distance=d)
+        fallback_rounds=fallback, unresolved=len(search.conflicts()), distance=d,
+        pullovers=search.pulls,
+        pullover_length_m=float(sum(p.length for p in out) - sum(p.length for p in robots)))
     return out, report
 
 
-def _options(search: _Search, c: Conflict) -> list[tuple[float, float, _Fix]]:
-    """Both ways out of conflict ``c``: (makespan after, wait, fix), each yielder once."""
+def _options(search: _Search, c: Conflict, *, pull: bool
+             ) -> list[tuple[float, float, _Fix]]:
+    """Both ways out of conflict ``c``: (makespan after, added time, fix), each yielder
+    once, waiting on its path; pull-overs too with ``pull`` or when no wait helps."""
     out = []
     for y in sorted(c.robots, reverse=True):
         partner = c.robots[0] if y == c.robots[1] else c.robots[1]
         fix = search.best_fix(y, [partner], c)
         if fix is not None:
             out.append((_grown(search, fix), fix.added, fix))
-    if not out:
+    if not out or pull:
         # No wait on the path keeps the two apart: one pulls over beside it.
         for y in sorted(c.robots, reverse=True):
             partner = c.robots[0] if y == c.robots[1] else c.robots[1]
@@ -389,7 +437,7 @@ def _greedy(search: _Search, n: int, max_rounds: int, *, lookahead: bool) -> int
         if not found:
             break
         c = found[0]
-        options = _options(search, c)
+        options = _options(search, c, pull=lookahead)
         if not options:
             stuck.add((c.robots, round(c.t_start, 6)))
             continue
@@ -428,3 +476,70 @@ def _priority_fallback(search: _Search, n: int) -> int:
             search.apply(fix)
             done += 1
     return done
+
+
+def _compact(search: _Search, sweeps: int = 2) -> None:
+    """Shorten the inserted waits as far as they stay needed.
+
+    A wait chosen for an early conflict may be longer than the plan needs
+    once later conflicts have been resolved (another robot waited too, or
+    pulled over).  Robot by robot, the latest-finishing first, each wait is
+    cut to the shortest duration (a step grid of dt, found by bisection and
+    checked on the whole team) that leaves no more close approaches than
+    before.  Only waits shrink: the geometry is unchanged and time only
+    drops back towards the input's.
+    """
+    dt = search.s.dt
+    base = len(search.conflicts())
+    for _ in range(sweeps):
+        changed = False
+        for i in sorted(range(len(search.paths)), key=lambda r: -search.lines[r].end):
+            j = 0
+            while j < len(search.paths[i].segments):
+                seg = search.paths[i].segments[j]
+                if seg.mode is Mode.WAIT and seg.wait > 1e-9:
+                    changed |= _shorten(search, i, j, base, dt)
+                j += 1
+        if not changed:
+            break
+    for i, path in enumerate(search.paths):
+        kept = tuple(g for g in path.segments if g.mode is not Mode.WAIT or g.wait > 1e-9)
+        if len(kept) < len(path.segments):
+            search.update(i, RobotPath(kept))
+
+
+def _shorten(search: _Search, i: int, j: int, base: int, dt: float) -> bool:
+    """Cut wait ``j`` of robot ``i`` to the shortest duration that keeps ``base`` close
+    approaches at most; True when it got shorter."""
+    path = search.paths[i]
+    full = path.segments[j].wait
+
+    def trial(w: float) -> RobotPath:
+        segs = list(path.segments)
+        segs[j] = replace(segs[j], wait=w)
+        return RobotPath(tuple(segs))
+
+    def ok(w: float) -> bool:
+        search.update(i, trial(w))
+        good = len(search.conflicts()) <= base
+        search.update(i, path)
+        return good
+
+    n = int(math.floor(full / dt + 1e-9))  # whole steps that could go
+    if n == 0:
+        return False
+    if ok(max(full - n * dt, 0.0)):
+        cut = n
+    else:
+        lo, hi = 0, n - 1  # cutting lo steps is fine (0: no change)
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if ok(full - mid * dt):
+                lo = mid
+            else:
+                hi = mid - 1
+        cut = lo
+    if cut == 0:
+        return False
+    search.update(i, trial(max(full - cut * dt, 0.0)))
+    return True

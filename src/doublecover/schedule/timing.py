@@ -169,10 +169,14 @@ class Exempt:
         self.depots = depots
 
     def mask(self, line: Timeline, times: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(times), dtype=bool)
         if len(self.depots) == 0:
-            return np.zeros(len(times), dtype=bool)
-        near = np.min(np.linalg.norm(pos[:, None, :] - self.depots[None], axis=2), axis=1)
-        return line.parked(times) & (near <= _AT_DEPOT)
+            return out
+        parked = np.flatnonzero(line.parked(times))
+        if len(parked):
+            gap = pos[parked, None, :] - self.depots[None]
+            out[parked] = np.min(np.hypot(gap[..., 0], gap[..., 1]), axis=1) <= _AT_DEPOT
+        return out
 
 
 # --------------------------------------------------------------- conflicts

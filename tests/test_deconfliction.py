@@ -1,0 +1,145 @@
+"""Deconfliction with pull-overs and wait compaction: no close approach in nominal time,
+the services and ends of every path kept, time only added, inside the free space."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, box
+
+from checkers import assert_plan_ok
+from doublecover.pipeline import plan
+from doublecover.scenario import CrackNetwork, RobotParams, Scenario, TeamParams
+from doublecover.schedule import (
+    deconflict,
+    insert_pullover,
+    schedule_safety_distance,
+    timed_conflicts,
+)
+from doublecover.trajectory import Mode, RobotPath, Segment
+from test_schedule import crossing_teams
+
+ROBOT = RobotParams()
+D = schedule_safety_distance(ROBOT)
+SPACE = box(-4.0, -4.0, 4.0, 4.0)
+
+
+def _services(path: RobotPath) -> list[np.ndarray]:
+    return [s.xy for s in path.segments if s.mode is Mode.SERVICE]
+
+
+def _assert_kept(before: RobotPath, after: RobotPath, space: shapely.Geometry) -> None:
+    """Same services in the same order, same ends, continuous, inside ``space``; time
+    grows by the waits plus the pull-overs' drive."""
+    sa, sb = _services(before), _services(after)
+    assert len(sa) == len(sb) and all(np.array_equal(a, b) for a, b in zip(sa, sb, strict=True))
+    assert np.allclose(after.segments[0].xy[0], before.segments[0].xy[0])
+    assert np.allclose(after.segments[-1].xy[-1], before.segments[-1].xy[-1])
+    # crossing_teams drops pieces shorter than 1e-6 m, so its paths may have such gaps.
+    for a, b in zip(after.segments, after.segments[1:], strict=False):
+        assert np.linalg.norm(a.xy[-1] - b.xy[0]) < 1e-6
+    lines = shapely.linestrings([s.xy for s in after.segments if s.mode is not Mode.WAIT])
+    assert shapely.covers(space.buffer(1e-9), lines).all()
+    added = after.length - before.length
+    assert added >= -1e-9
+    assert math.isclose(after.duration(ROBOT) - before.duration(ROBOT),
+                        after.waiting - before.waiting + added / ROBOT.v_e, abs_tol=1e-6)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(crossing_teams())
+def test_deconfliction_with_pullovers_leaves_no_close_approach(
+        robots: tuple[RobotPath, ...]) -> None:
+    out, rep = deconflict(robots, ROBOT, space=SPACE)
+    assert rep.unresolved == 0
+    assert timed_conflicts(out, ROBOT, distance=rep.distance) == []
+    assert timed_conflicts(out, ROBOT, distance=D) == []
+    for before, after in zip(robots, out, strict=True):
+        _assert_kept(before, after, SPACE)
+    assert rep.makespan_after_s >= rep.makespan_before_s - 1e-9
+    assert math.isclose(rep.pullover_length_m,
+                        sum(p.length for p in out) - sum(p.length for p in robots), abs_tol=1e-9)
+    # Same input, same schedule.
+    again, _ = deconflict(robots, ROBOT, space=SPACE)
+    assert all(len(a.segments) == len(b.segments)
+               and all(s.to_dict(ROBOT) == t.to_dict(ROBOT)
+                       for s, t in zip(a.segments, b.segments, strict=True))
+               for a, b in zip(out, again, strict=True))
+
+
+def _opposite_lanes(gap: float, length: float) -> tuple[RobotPath, RobotPath]:
+    """Two robots sweeping neighbouring lanes ``gap`` apart in opposite directions, each
+    starting where the other's lane ends and then leaving: each start lies on the
+    other's path, so neither can wait at its start for the other to pass."""
+    a = RobotPath((Segment(Mode.EXPLORE, [(0.0, 0.0), (length, 0.0)]),
+                   Segment(Mode.TRANSIT, [(length, 0.0), (length, -3.0)])))
+    b = RobotPath((Segment(Mode.EXPLORE, [(length, gap), (0.0, gap)]),
+                   Segment(Mode.TRANSIT, [(0.0, gap), (0.0, 3.0)])))
+    return a, b
+
+
+@pytest.mark.parametrize("gap", [0.05, 0.2, 0.3, 0.45])
+def test_a_start_on_a_team_mates_path_is_left_by_pulling_over(gap: float) -> None:
+    robots = _opposite_lanes(gap, 3.0)
+    space = box(-1.5, -3.5, 4.5, 3.5)
+    _, waits_only = deconflict(robots, ROBOT)
+    assert waits_only.unresolved > 0  # the diagnosis: waits alone cannot do it
+    out, rep = deconflict(robots, ROBOT, space=space)
+    assert rep.unresolved == 0 and rep.pullovers >= 1
+    assert timed_conflicts(out, ROBOT, distance=D) == []
+    for before, after in zip(robots, out, strict=True):
+        _assert_kept(before, after, space)
+
+
+def test_a_pullover_stays_inside_the_space() -> None:
+    # A narrow corridor: the only room to pull over is the bay at x = 1.5.
+    corridor = box(-0.3, -0.3, 3.3, 0.6).union(box(1.2, 0.0, 1.8, 2.0))
+    robots = _opposite_lanes(0.3, 3.0)
+    robots = tuple(RobotPath((p.segments[0],)) for p in robots)  # no exit legs
+    out, rep = deconflict(robots, ROBOT, space=corridor)
+    for after in out:
+        lines = shapely.linestrings([s.xy for s in after.segments if s.mode is not Mode.WAIT])
+        assert shapely.covers(corridor.buffer(1e-9), lines).all()
+    assert rep.unresolved == len(timed_conflicts(out, ROBOT, distance=rep.distance))
+
+
+@given(st.floats(0.0, 40.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(0.0, 20.0))
+@settings(max_examples=40, deadline=None)
+def test_insert_pullover_adds_a_round_trip_and_a_wait(t: float, px: float, py: float,
+                                                       wait: float) -> None:
+    path = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),
+                      Segment(Mode.SERVICE, [(1, 0), (2, 0)], crack=[(1, 0), (2, 0)]),
+                      Segment(Mode.TRANSIT, [(2, 0), (2, 1)])))
+    q = insert_pullover(path, ROBOT, t, (px, py), wait)
+    assert _services(q) == _services(path) or all(
+        np.array_equal(a, b) for a, b in zip(_services(q), _services(path), strict=True))
+    assert sum(s.mode is Mode.SERVICE for s in q.segments) == 1
+    i = next(k for k, s in enumerate(q.segments) if s.mode is Mode.WAIT)
+    out, stay, back = q.segments[i - 1], q.segments[i], q.segments[i + 1]
+    assert out.mode is back.mode is Mode.TRANSIT and stay.wait == wait
+    assert np.allclose(stay.xy[0], (px, py)) and np.allclose(out.xy[0], back.xy[-1])
+    trip = 2 * LineString(out.xy).length
+    assert math.isclose(q.length, path.length + trip, abs_tol=1e-9)
+    assert math.isclose(q.duration(ROBOT), path.duration(ROBOT) + wait + trip / ROBOT.v_e,
+                        abs_tol=1e-9)
+
+
+def test_deconflicted_plan_keeps_every_invariant() -> None:
+    """The pipeline's deconflicted plan (pull-overs inside the free space) passes the
+    shared invariant checker and has no close approach in nominal time."""
+    cracks = CrackNetwork.from_lists([[(0.5, 0.5), (2.5, 0.6)], [(0.6, 1.6), (2.4, 1.4)],
+                                      [(1.5, 0.3), (1.4, 1.8)]])
+    sc = Scenario(workspace=Scenario.rectangle(3.0, 2.0), cracks=cracks,
+                  team=TeamParams(n_robots=3), name="three crossing cracks")
+    for planner in ("hcmr", "lawnmower"):
+        p = plan(sc, planner=planner, deconflict=True)
+        assert_plan_ok(p, seed_replan=lambda planner=planner: plan(sc, planner=planner,
+                                                                   deconflict=True))
+        rep = p.info["deconfliction"]
+        assert p.metrics["conflicts_timed"] == 0 or rep["unresolved"] > 0
+        assert p.metrics["conflicts_timed"] == 0
