@@ -282,7 +282,9 @@ def test_plan_cli_writes_schedule_and_no_deconflict_switches_off(tmp_path: Path)
     assert all(s["mode"] != "wait" for r in plan_off["robots"] for s in r["segments"])
     assert on["conflicts_timed"] <= off["conflicts_timed"]
     assert on["conflicts_timed"] == 0 or plan_on["info"]["deconfliction"]["unresolved"] > 0
-    assert on["total_path_length_m"] == pytest.approx(off["total_path_length_m"])
+    # Waits add no length; a pull-over adds exactly its drive there and back.
+    assert on["total_path_length_m"] == pytest.approx(
+        off["total_path_length_m"] + plan_on["info"]["deconfliction"]["pullover_length_m"])
     assert on["task_time_s"] >= off["task_time_s"] - 1e-9
     for d in ("on", "off"):
         header = (tmp_path / d / "schedule.csv").read_text().splitlines()[0]
