@@ -224,9 +224,11 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     prepared : Prepared, optional
         Reuse stages 2-6 from :func:`prepare` (benchmarks comparing planners).
     deconflict : bool, optional
-        Insert waits so that no two robots come closer than the safety
-        distance in nominal time (:func:`doublecover.schedule.deconflict`),
-        when there is more than one robot.  Off by default in the library: it
+        Insert waits (and, where no wait on the path helps, pull-overs
+        beside it inside the free space) so that no two robots come closer
+        than the safety distance in nominal time
+        (:func:`doublecover.schedule.deconflict`), when there is more than
+        one robot.  Off by default in the library: it
         costs up to seconds a plan (more than routing on small maps), and the
         benchmarks compare planners on their routes; ``doublecover plan`` and
         ``demo`` switch it on (``--no-deconflict`` off).  The report is

@@ -13,8 +13,14 @@ and simulation agree).
 earliest remaining conflict it tries both robots as the one that yields (a
 wait before the conflicting stretch, at the latest of a few candidate
 points, never inside a service pass), keeps the choice with the least
-makespan, and repeats.  A round cap bounds the loop; after it a fallback in
-priority order (robot 0 never waits for a later robot) runs, and anything
+makespan, and repeats.  Given the free space (``space``, as the pipeline
+passes :attr:`Scenario.centre_space`), a yielder may also *pull over*: drive
+straight to a point beside its path, wait there while the other passes, and
+drive back (:func:`insert_pullover`) -- the way out when the yielder's own
+path (its start, a neighbouring lane, its end) lies in the other's way for as
+long as it would have to wait.  A round cap bounds the loop; after it a
+fallback in priority order (robot 0 never waits for a later robot) runs, the
+inserted waits are then shortened as far as they stay needed, and anything
 still unresolved is reported, never hidden.
 
 Robots parked at a shared start before they depart, or at a shared end after
