@@ -6,9 +6,12 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
+from shapely.geometry.base import BaseGeometry
 
 from doublecover.scenario import RobotParams
+from doublecover.schedule.edits import insert_pullover, insert_wait
 from doublecover.schedule.timing import (
     Conflict,
     Exempt,
@@ -19,10 +22,22 @@ from doublecover.schedule.timing import (
     timed_conflicts,
     timelines,
 )
-from doublecover.trajectory import Mode, RobotPath, Segment
+from doublecover.trajectory import Mode, RobotPath
 
 #: Rounds of each greedy completion that judges a choice (bounds the pilot search).
 ROLLOUT_ROUNDS = 25
+
+#: How far beside its path a robot may pull over to let others pass [m], and in how
+#: many directions (the nearer points first).
+PULL_RADII = (0.35, 0.6, 1.0)
+PULL_DIRECTIONS = 12
+_ANGLES = 2 * np.pi * np.arange(PULL_DIRECTIONS) / PULL_DIRECTIONS
+PULL_OFFSET_RADII = np.repeat(np.asarray(PULL_RADII), PULL_DIRECTIONS)
+PULL_OFFSETS = PULL_OFFSET_RADII[:, None] * np.tile(
+    np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)]), (len(PULL_RADII), 1))
+
+#: Shifts [steps] searched in the first window of :meth:`_Search.shift` (then doubled).
+SHIFT_WINDOW = 256
 
 
 @dataclass(frozen=True)
@@ -43,6 +58,10 @@ class DeconflictionReport:
         Close approaches (with the margin) left; 0 unless waits cannot help.
     distance : float
         Distance kept: the safety distance plus the margin [m].
+    pullovers : int
+        Waits beside the path (a robot drove off its path to let others pass).
+    pullover_length_m : float
+        Path length the pull-overs added, there and back [m].
     """
 
     waiting_s: float
@@ -52,27 +71,42 @@ class DeconflictionReport:
     fallback_rounds: int
     unresolved: int
     distance: float
+    pullovers: int = 0
+    pullover_length_m: float = 0.0
 
     def to_dict(self) -> dict[str, float | int]:
         return {"waiting_s": self.waiting_s, "makespan_before_s": self.makespan_before_s,
                 "makespan_after_s": self.makespan_after_s, "rounds": self.rounds,
                 "fallback_rounds": self.fallback_rounds, "unresolved": self.unresolved,
-                "distance_m": self.distance}
+                "distance_m": self.distance, "pullovers": self.pullovers,
+                "pullover_length_m": self.pullover_length_m}
 
 
 @dataclass(frozen=True)
 class _Fix:
+    """Robot ``robot`` waits ``wait`` [s] from nominal time ``at`` [s]: on its path, or at
+    ``point`` beside it (a pull-over, ``delay`` then counts the trip there and back)."""
+
     robot: int
     at: float
     wait: float
+    point: tuple[float, float] | None = None
+    delay: float = 0.0
+
+    @property
+    def added(self) -> float:
+        """Time the fix adds to the robot's path [s]."""
+        return self.delay if self.point is not None else self.wait
 
 
 class _Search:
     """The wait search of one deconfliction: timelines, exemptions and settings."""
 
     def __init__(self, paths: list[RobotPath], robot: RobotParams, settings: ScheduleSettings,
-                 distance: float, depots: np.ndarray) -> None:
+                 distance: float, depots: np.ndarray, space: BaseGeometry | None = None) -> None:
         self.paths = paths
+        self.space = space
+        self.pulls = 0
         self.robot = robot
         self.s = settings
         self.d = distance
@@ -108,62 +142,210 @@ class _Search:
         out.add(0.0)  # a later departure
         return sorted(out, reverse=True)
 
-    def shift(self, y: int, others: list[int], t_s: float, t_end: float) -> int | None:
-        """Smallest number of steps robot ``y`` waits at ``t_s`` to pass ``t_end`` clear."""
+    def shift(self, y: int, others: list[int], t_s: float, t_end: float,
+              cap: int | None = None) -> int | None:
+        """Smallest number of steps robot ``y`` waits at ``t_s`` to pass ``t_end`` clear
+        (at most ``cap`` steps, when given).
+
+        Shifts are searched in growing windows (most waits are short), and in
+        each window only the other robots' samples within the safety distance
+        of the box around ``y``'s stretch are compared, with a k-d tree.
+        """
         dt = self.s.dt
         line = self.lines[y]
         n_rows = int(math.ceil(max(t_end - t_s, 0.0) / dt)) + 2
         n_k = int(math.ceil(self.max_wait / dt))
+        if cap is not None:
+            n_k = min(n_k, cap)
         taus = t_s + dt * np.arange(n_rows)
-        cols = t_s + dt * np.arange(n_rows + n_k + 1)
         py = line.at(taus)
-        y_free = self.exempt.mask(line, taus, py)
-        p0 = py[0]
+        rows = np.flatnonzero(~self.exempt.mask(line, taus, py))
         # A wait before departure keeps the robot parked (at a depot: conflict-free).
         wait_free = bool(self.exempt.mask(line, np.array([min(t_s, line.departure - 1.0)]),
-                                          py[:1])[0]) if t_s <= line.departure else bool(y_free[0])
-        bad = np.zeros(n_k + 1, dtype=bool)
-        rows_free = np.flatnonzero(~y_free)
+                                          py[:1])[0]) if t_s <= line.departure \
+            else len(rows) == 0 or rows[0] != 0
+        lo_box = py[rows].min(axis=0) - self.d if len(rows) else py[0]
+        hi_box = py[rows].max(axis=0) + self.d if len(rows) else py[0]
+        tree_y = cKDTree(py[rows]) if len(rows) else None
+        if not wait_free:
+            # Standing at the wait point: no wait lasts until another robot comes by.
+            n_k = min(n_k, self._standing_limit(others, t_s, py[0], n_k))
+        k0, width = 1, SHIFT_WINDOW
+        while k0 <= n_k:
+            k1 = min(n_k, k0 + width - 1)
+            bad = self._window_bad(others, t_s, n_rows, rows, tree_y, k0, k1, (lo_box, hi_box))
+            ok = np.flatnonzero(~bad)
+            if len(ok):
+                return k0 + int(ok[0])
+            k0, width = k1 + 1, 2 * width
+        return None
+
+    def _standing_limit(self, others: list[int], t_s: float, p0: np.ndarray, n_k: int) -> int:
+        """Longest wait [steps] at ``p0`` from ``t_s`` before another robot comes too close."""
+        m = np.arange(1, n_k + 1)
+        cols = t_s + self.s.dt * m
+        limit = n_k
         for o in others:
             lo = self.lines[o]
             po = lo.at(cols)
-            o_ok = ~self.exempt.mask(lo, cols, po)
-            cand = np.flatnonzero(o_ok)
-            if len(cand) == 0 or len(rows_free) == 0:
-                continue
-            tree = cKDTree(po[cand])
-            # Row r (y at t_s + r dt) meets column m (o at t_s + m dt) after a shift m - r.
-            hits = tree.query_ball_point(py[rows_free], self.d - 1e-12)
-            r_idx = np.repeat(rows_free, [len(h) for h in hits])
-            m_idx = cand[np.concatenate([np.asarray(h, dtype=int) for h in hits])] \
-                if len(r_idx) else np.zeros(0, dtype=int)
-            k = m_idx - r_idx
-            k = k[(k >= 0) & (k <= n_k)]
-            bad[k] = True
-            if not wait_free:
-                # Standing at p0 during the wait: every sample before the shift counts.
-                hit = (np.linalg.norm(po - p0, axis=1) < self.d) & o_ok
-                bad |= np.concatenate([[False], np.cumsum(hit[:n_k]) > 0])
-        ok = np.flatnonzero(~bad[1:])
-        return int(ok[0]) + 1 if len(ok) else None
+            hit = ~self.exempt.mask(lo, cols, po) & (
+                np.hypot(po[:, 0] - p0[0], po[:, 1] - p0[1]) < self.d)
+            first = np.flatnonzero(hit)
+            if len(first):
+                limit = min(limit, int(m[first[0]]) - 1)
+        return limit
+
+    def _window_bad(self, others: list[int], t_s: float, n_rows: int, rows: np.ndarray,
+                    tree_y: cKDTree | None, k0: int, k1: int,
+                    box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """Which shifts k0..k1 (steps) bring robot ``y``'s stretch too close to ``others``."""
+        bad = np.zeros(k1 - k0 + 1, dtype=bool)
+        if tree_y is None:
+            return bad
+        # Columns m: another robot at t_s + m dt; row r meets column m after a shift m - r.
+        m = np.arange(k0, n_rows + k1)
+        cols = t_s + self.s.dt * m
+        for o in others:
+            lo = self.lines[o]
+            po = lo.at(cols)
+            inside = ~self.exempt.mask(lo, cols, po) & np.all((po >= box[0]) & (po <= box[1]),
+                                                              axis=1)
+            cand = np.flatnonzero(inside)
+            if len(cand):
+                near = tree_y.sparse_distance_matrix(cKDTree(po[cand]), self.d - 1e-12,
+                                                     output_type="ndarray")
+                k = m[cand[near["j"]]] - rows[near["i"]]
+                bad[k[(k >= k0) & (k <= k1)] - k0] = True
+        return bad
 
     def best_fix(self, y: int, others: list[int], c: Conflict) -> _Fix | None:
         best: _Fix | None = None
         for t_s in self.starts(y, c.t_start):
-            k = self.shift(y, others, t_s, c.t_end)
+            cap = None if best is None else int(round(best.wait / self.s.dt)) - 1
+            k = self.shift(y, others, t_s, c.t_end, cap)
             if k is not None and (best is None or k * self.s.dt < best.wait - 1e-9):
                 best = _Fix(y, t_s, k * self.s.dt)
         return best
 
     def apply(self, fix: _Fix) -> None:
-        self.update(fix.robot, insert_wait(self.paths[fix.robot], self.robot, fix.at, fix.wait))
+        path = self.paths[fix.robot]
+        if fix.point is None:
+            self.update(fix.robot, insert_wait(path, self.robot, fix.at, fix.wait))
+        else:
+            self.update(fix.robot, insert_pullover(path, self.robot, fix.at, fix.point, fix.wait))
+            self.pulls += 1
+
+    def clear(self, line: Timeline, others: list[int], t0: float, t1: float) -> bool:
+        """No other robot within the distance of ``line`` on [t0, t1], sampled every dt."""
+        ts = t0 + self.s.dt * np.arange(int(math.ceil(max(t1 - t0, 0.0) / self.s.dt)) + 1)
+        py = line.at(ts)
+        free_y = self.exempt.mask(line, ts, py)
+        for o in others:
+            po = self.lines[o].at(ts)
+            close = np.hypot(*(po - py).T) < self.d
+            if np.any(close & ~free_y & ~self.exempt.mask(self.lines[o], ts, po)):
+                return False
+        return True
+
+    def pull_over(self, y: int, others: list[int], c: Conflict) -> _Fix | None:
+        """The quickest pull-over of robot ``y`` out of conflict ``c``, or None.
+
+        For when no wait on the path helps (the path itself lies in the way of
+        ``others`` for as long as they need): ``y`` drives, at a candidate wait
+        start, straight to a point beside its path (:data:`PULL_RADII` away, the
+        segment inside the free space), waits there until ``others`` are past
+        and drives back.  Candidates are ranked by the shifts the wait search
+        allows, and the best is checked on its real timeline.
+        """
+        if self.space is None or not self.paths[y].segments:
+            return None
+        dt, v = self.s.dt, self.robot.v_e
+        n_k = int(math.ceil(self.max_wait / dt))
+        bounds = self.paths[y].timestamps(self.robot)
+        best: _Fix | None = None
+        for t_s in self.starts(y, c.t_start):
+            k_seg = int(np.clip(np.searchsorted(bounds, t_s, side="right") - 1, 0,
+                                len(self.paths[y].segments) - 1))
+            if self.paths[y].segments[k_seg].mode is Mode.WAIT:
+                t_s = float(bounds[k_seg])  # a pull-over goes before a wait, never into it
+            a = self.lines[y].at(np.array([t_s]))[0]
+            pts = a + PULL_OFFSETS
+            inside = shapely.covers(self.space, shapely.linestrings(
+                np.stack([np.broadcast_to(a, pts.shape), pts], axis=1)))
+            trips = np.ceil(2.0 * PULL_OFFSET_RADII / v / dt).astype(int)
+            limits = self._standing_limits(others, t_s, pts, n_k)
+            shifts = _Shifts(self, y, others, t_s, c.t_end)
+            for i in np.flatnonzero(inside & (limits >= trips)):
+                cap = n_k if best is None else min(n_k, int(best.delay / dt - 1e-9))
+                k = shifts.first_free(int(trips[i]), min(int(limits[i]), cap))
+                if k is None:
+                    continue
+                rho = float(PULL_OFFSET_RADII[i])
+                fix = _Fix(y, t_s, k * dt - 2.0 * rho / v, (float(pts[i, 0]), float(pts[i, 1])),
+                           k * dt)
+                trial = Timeline.of(insert_pullover(self.paths[y], self.robot, t_s, pts[i],
+                                                    fix.wait), self.robot)
+                if self.clear(trial, others, t_s, c.t_end + k * dt + dt):
+                    best = fix
+        return best
+
+    def _standing_limits(self, others: list[int], t_s: float, pts: np.ndarray,
+                         n_k: int) -> np.ndarray:
+        """Per point, the steps from ``t_s`` before another robot comes within the distance."""
+        m = np.arange(n_k + 1)
+        cols = t_s + self.s.dt * m
+        limits = np.full(len(pts), n_k)
+        for o in others:
+            lo = self.lines[o]
+            po = lo.at(cols)
+            ok = ~self.exempt.mask(lo, cols, po)
+            gap = po[None, ok, :] - pts[:, None, :]
+            hit = np.hypot(gap[..., 0], gap[..., 1]) < self.d
+            first = np.where(hit.any(axis=1), m[ok][np.argmax(hit, axis=1)] - 1, n_k)
+            limits = np.minimum(limits, first)
+        return limits
 
     def conflicts(self) -> list[Conflict]:
         return timed_conflicts(tuple(self.paths), self.robot, distance=self.d, dt=self.s.dt)
 
 
+class _Shifts:
+    """Which shifts of one robot's stretch ``[t_s, t_end]`` are clear of ``others``,
+    computed window by window as the pull-over search asks for them."""
+
+    def __init__(self, search: _Search, y: int, others: list[int], t_s: float,
+                 t_end: float) -> None:
+        dt = search.s.dt
+        line = search.lines[y]
+        self.search, self.others, self.t_s = search, others, t_s
+        self.n_rows = int(math.ceil(max(t_end - t_s, 0.0) / dt)) + 2
+        py = line.at(t_s + dt * np.arange(self.n_rows))
+        self.rows = np.flatnonzero(~search.exempt.mask(line, t_s + dt * np.arange(self.n_rows),
+                                                       py))
+        self.tree = cKDTree(py[self.rows]) if len(self.rows) else None
+        d = search.d
+        self.box = ((py[self.rows].min(axis=0) - d, py[self.rows].max(axis=0) + d)
+                    if len(self.rows) else (py[0], py[0]))
+        self.bad = np.zeros(0, dtype=bool)  # shifts 0 .. len - 1 known
+
+    def first_free(self, lo: int, hi: int) -> int | None:
+        """The smallest clear shift in ``[lo, hi]`` [steps], or None."""
+        k = lo
+        while k <= hi:
+            if k >= len(self.bad):
+                k1 = max(len(self.bad) + SHIFT_WINDOW, 2 * len(self.bad))
+                more = self.search._window_bad(self.others, self.t_s, self.n_rows, self.rows,
+                                               self.tree, len(self.bad), k1 - 1, self.box)
+                self.bad = np.concatenate([self.bad, more])
+            free = np.flatnonzero(~self.bad[k:min(hi + 1, len(self.bad))])
+            if len(free):
+                return k + int(free[0])
+            k = len(self.bad)
+        return None
+
+
 def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
-               settings: ScheduleSettings | None = None
+               settings: ScheduleSettings | None = None, space: BaseGeometry | None = None
                ) -> tuple[tuple[RobotPath, ...], DeconflictionReport]:
     """The robots' paths with waits inserted so that no two come too close in nominal time.
 
@@ -173,16 +355,22 @@ def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     robot : RobotParams
         Speeds (nominal timing) and body (default safety distance).
     settings : ScheduleSettings, optional
+    space : shapely geometry, optional
+        Where robot centres may go (:attr:`Scenario.centre_space`).  Given, a
+        robot that no wait on its path can keep clear may pull over beside it
+        (:func:`insert_pullover`); without it, only waits are inserted.
 
     Returns
     -------
     robots : tuple of RobotPath
         The same geometry, with ``wait`` segments (and explore/transit
-        segments split where a wait falls inside them).
+        segments split where a wait falls inside them), and, with ``space``,
+        pull-overs (a transit out, a wait, the same transit back).
     report : DeconflictionReport
 
     Examples
     --------
+    >>> from doublecover.trajectory import Segment
     >>> a = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (2, 0)]),))
     >>> b = RobotPath((Segment(Mode.EXPLORE, [(1, -1), (1, 1)]),))
     >>> out, rep = deconflict((a, b), RobotParams())
@@ -194,28 +382,45 @@ def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     s = settings or ScheduleSettings()
     d = s.distance(robot) + s.margin
     before = makespan(robots, robot)
-    search = _Search(list(robots), robot, s, d, depot_points(robots, d))
+    search = _Search(list(robots), robot, s, d, depot_points(robots, d), space)
     rounds = _greedy(search, len(robots), s.max_rounds, lookahead=s.lookahead)
     fallback = _priority_fallback(search, len(robots)) if search.conflicts() else 0
+    if not any(p.waiting > 0 for p in robots):
+        _compact(search)
     out = tuple(search.paths)
     report = DeconflictionReport(
         waiting_s=float(sum(p.waiting for p in out) - sum(p.waiting for p in robots)),
         makespan_before_s=before, makespan_after_s=makespan(out, robot), rounds=rounds,
-        fallback_rounds=fallback, unresolved=len(search.conflicts()), distance=d)
+        fallback_rounds=fallback, unresolved=len(search.conflicts()), distance=d,
+        pullovers=search.pulls,
+        pullover_length_m=float(sum(p.length for p in out) - sum(p.length for p in robots)))
     return out, report
 
 
-def _options(search: _Search, c: Conflict) -> list[tuple[float, float, _Fix]]:
-    """Both ways out of conflict ``c``: (makespan after, wait, fix), each yielder once."""
+def _options(search: _Search, c: Conflict, *, pull: bool
+             ) -> list[tuple[float, float, _Fix]]:
+    """Both ways out of conflict ``c``: (makespan after, added time, fix), each yielder
+    once, waiting on its path; pull-overs too with ``pull`` or when no wait helps."""
     out = []
     for y in sorted(c.robots, reverse=True):
         partner = c.robots[0] if y == c.robots[1] else c.robots[1]
         fix = search.best_fix(y, [partner], c)
         if fix is not None:
-            grown = max([search.lines[y].end + fix.wait]
-                        + [ln.end for o, ln in enumerate(search.lines) if o != y])
-            out.append((grown, fix.wait, fix))
+            out.append((_grown(search, fix), fix.added, fix))
+    if not out or pull:
+        # No wait on the path keeps the two apart: one pulls over beside it.
+        for y in sorted(c.robots, reverse=True):
+            partner = c.robots[0] if y == c.robots[1] else c.robots[1]
+            fix = search.pull_over(y, [partner], c)
+            if fix is not None:
+                out.append((_grown(search, fix), fix.added, fix))
     return out
+
+
+def _grown(search: _Search, fix: _Fix) -> float:
+    """The makespan after ``fix`` [s]."""
+    return max([search.lines[fix.robot].end + fix.added]
+               + [ln.end for o, ln in enumerate(search.lines) if o != fix.robot])
 
 
 def _greedy(search: _Search, n: int, max_rounds: int, *, lookahead: bool) -> int:
@@ -232,7 +437,7 @@ def _greedy(search: _Search, n: int, max_rounds: int, *, lookahead: bool) -> int
         if not found:
             break
         c = found[0]
-        options = _options(search, c)
+        options = _options(search, c, pull=lookahead)
         if not options:
             stuck.add((c.robots, round(c.t_start, 6)))
             continue
@@ -264,7 +469,7 @@ def _priority_fallback(search: _Search, n: int) -> int:
             if not mine:
                 break
             c = mine[0]
-            fix = search.best_fix(k, list(range(k)), c)
+            fix = search.best_fix(k, list(range(k)), c) or search.pull_over(k, list(range(k)), c)
             if fix is None:
                 skip_until = c.t_end
                 continue
@@ -273,44 +478,68 @@ def _priority_fallback(search: _Search, n: int) -> int:
     return done
 
 
-def insert_wait(path: RobotPath, robot: RobotParams, t: float, duration: float) -> RobotPath:
-    """``path`` with a wait of ``duration`` [s] at its nominal time ``t`` [s].
+def _compact(search: _Search, sweeps: int = 2) -> None:
+    """Shorten the inserted waits as far as they stay needed.
 
-    A wait inside an explore or transit segment splits it; inside a wait it
-    lengthens it; a service segment is never split (the wait goes before it).
-
-    >>> p = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),))
-    >>> q = insert_wait(p, RobotParams(), 2.5, 3.0)
-    >>> [s.mode.value for s in q.segments], q.length, q.duration(RobotParams())
-    (['explore', 'wait', 'explore'], 1.0, 13.0)
+    A wait chosen for an early conflict may be longer than the plan needs
+    once later conflicts have been resolved (another robot waited too, or
+    pulled over).  Robot by robot, the latest-finishing first, each wait is
+    cut to the shortest duration (a step grid of dt, found by bisection and
+    checked on the whole team) that leaves no more close approaches than
+    before.  Only waits shrink: the geometry is unchanged and time only
+    drops back towards the input's.
     """
-    segs = list(path.segments)
-    if duration <= 0 or not segs:
-        return path
-    bounds = path.timestamps(robot)
-    k = int(np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(segs) - 1))
-    seg, off = segs[k], t - float(bounds[k])
-    if seg.mode is Mode.WAIT:
-        segs[k] = replace(seg, wait=seg.wait + duration)
-    elif off <= 1e-9 or seg.mode is Mode.SERVICE:
-        if k > 0 and segs[k - 1].mode is Mode.WAIT:
-            segs[k - 1] = replace(segs[k - 1], wait=segs[k - 1].wait + duration)
-        else:
-            segs.insert(k, Segment.waiting(seg.xy[0], duration))
-    elif off >= seg.duration(robot) - 1e-9:
-        segs.insert(k + 1, Segment.waiting(seg.xy[-1], duration))
+    dt = search.s.dt
+    base = len(search.conflicts())
+    for _ in range(sweeps):
+        changed = False
+        for i in sorted(range(len(search.paths)), key=lambda r: -search.lines[r].end):
+            j = 0
+            while j < len(search.paths[i].segments):
+                seg = search.paths[i].segments[j]
+                if seg.mode is Mode.WAIT and seg.wait > 1e-9:
+                    changed |= _shorten(search, i, j, base, dt)
+                j += 1
+        if not changed:
+            break
+    for i, path in enumerate(search.paths):
+        kept = tuple(g for g in path.segments if g.mode is not Mode.WAIT or g.wait > 1e-9)
+        if len(kept) < len(path.segments):
+            search.update(i, RobotPath(kept))
+
+
+def _shorten(search: _Search, i: int, j: int, base: int, dt: float) -> bool:
+    """Cut wait ``j`` of robot ``i`` to the shortest duration that keeps ``base`` close
+    approaches at most; True when it got shorter."""
+    path = search.paths[i]
+    full = path.segments[j].wait
+
+    def trial(w: float) -> RobotPath:
+        segs = list(path.segments)
+        segs[j] = replace(segs[j], wait=w)
+        return RobotPath(tuple(segs))
+
+    def ok(w: float) -> bool:
+        search.update(i, trial(w))
+        good = len(search.conflicts()) <= base
+        search.update(i, path)
+        return good
+
+    n = int(math.floor(full / dt + 1e-9))  # whole steps that could go
+    if n == 0:
+        return False
+    if ok(max(full - n * dt, 0.0)):
+        cut = n
     else:
-        a, b = split_segment(seg, off * seg.speed(robot))
-        segs[k:k + 1] = [a, Segment.waiting(a.xy[-1], duration), b]
-    return RobotPath(tuple(segs))
-
-
-def split_segment(seg: Segment, s: float) -> tuple[Segment, Segment]:
-    """An explore/transit segment cut at arc length ``s`` [m] (0 < s < length)."""
-    xy = seg.xy
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(xy) - 2))
-    f = (s - cum[i]) / max(cum[i + 1] - cum[i], 1e-15)
-    p = xy[i] + f * (xy[i + 1] - xy[i])
-    return (replace(seg, xy=np.vstack([xy[:i + 1], p])),
-            replace(seg, xy=np.vstack([p, xy[i + 1:]])))
+        lo, hi = 0, n - 1  # cutting lo steps is fine (0: no change)
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if ok(full - mid * dt):
+                lo = mid
+            else:
+                hi = mid - 1
+        cut = lo
+    if cut == 0:
+        return False
+    search.update(i, trial(max(full - cut * dt, 0.0)))
+    return True
