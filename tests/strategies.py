@@ -159,3 +159,49 @@ def holey_sites(draw: st.DrawFn, *, max_obstacles: int = 10, n_robots: int | Non
     return generate_holey_site(kind, n_obstacles=k, rng=seed, density=40.0,
                                touching=draw(st.sampled_from([0.0, 0.3, 1.0])),
                                close_cracks=draw(st.booleans()), team=TeamParams(n_robots=n))
+
+
+def _inside_prefix(xy: np.ndarray, region: Polygon) -> np.ndarray:
+    """The longest prefix of ``xy`` whose every segment lies in ``region``."""
+    import shapely
+
+    segs = shapely.linestrings(np.stack([xy[:-1], xy[1:]], axis=1))
+    ok = shapely.covers(region, segs)
+    stop = len(ok) if ok.all() else int(np.argmin(ok))
+    return xy[:stop + 1]
+
+
+@st.composite
+def l_shaped_sites(draw: st.DrawFn, *, max_cracks: int = 4) -> tuple[Polygon, CrackNetwork]:
+    """An L-shaped site (sides 1.5-5 m, the notch 30-70 % of each) and its cracks.
+
+    The cracks are random smooth walks cut where they would leave the site
+    (inset by 3 cm), and often a crack round the reflex corner 1-3 cm from it
+    (the boundary family of ``benchmarks/bench_fuzz.py``), or a straight crack
+    across the corner's two axes: the places where lanes, hops, joints and
+    simplified service paths may cut the corner.
+    """
+    w, h = draw(st.floats(1.5, 5.0)), draw(st.floats(1.5, 5.0))
+    cx, cy = w * draw(st.floats(0.3, 0.7)), h * draw(st.floats(0.3, 0.7))
+    corner = np.array([w - cx, h - cy])
+    site = Polygon([(0, 0), (w, 0), (w, h - cy), tuple(corner), (w - cx, h), (0, h)])
+    inner = site.buffer(-0.03, join_style="mitre")
+    cracks: list[np.ndarray] = []
+    kind = draw(st.sampled_from(["arc", "arc", "cross", "none"]))
+    if kind == "arc":  # the corner's free directions are the angles in (pi/2, 2 pi)
+        r = draw(st.floats(0.01, 0.03))
+        t0 = draw(st.floats(math.pi / 2 + 0.05, 1.5 * math.pi))
+        t = np.linspace(t0, min(t0 + draw(st.floats(0.5, 4.0)), 2 * math.pi - 0.05), 12)
+        cracks.append(corner + r * np.column_stack((np.cos(t), np.sin(t))))
+    elif kind == "cross":  # from under the notch to the left of it, e short of the corner
+        d, e = draw(st.floats(0.05, 0.5)), draw(st.floats(0.01, 0.05))
+        cracks.append(np.array([corner + [d, -d - e], corner + [-d - e, d]]))
+    for _ in range(draw(st.integers(0 if cracks else 1, max_cracks))):
+        xy = _inside_prefix(draw(smooth_polylines(site)), inner)
+        line = LineString(xy) if len(xy) >= 2 else None
+        if line is not None and line.length > 0.02 and not any(_overlaps(xy, c)
+                                                               for c in cracks):
+            cracks.append(xy)
+    if not cracks:  # every walk started outside: one short crack near the corner
+        cracks.append(np.array([corner - [0.3, 0.3], corner - [0.2, 0.3]]))
+    return site, CrackNetwork(tuple(cracks))

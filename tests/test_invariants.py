@@ -26,7 +26,7 @@ from doublecover.routing import planner_names
 from doublecover.scenario import CrackNetwork, Scenario, TeamParams
 from doublecover.trajectory import Mode, Plan, RobotPath, Segment
 from shared_maps import crackmap_paths
-from strategies import WORKSPACE, crack_networks
+from strategies import WORKSPACE, crack_networks, l_shaped_sites
 
 #: Planners that plan for one robot only.
 SINGLE_ROBOT = {"scc"}
@@ -233,7 +233,7 @@ def test_the_80_real_maps_are_found_or_skipped_clearly(crackmaps_dir) -> None:
     assert len(crackmap_paths()) == 80
 
 
-@pytest.mark.parametrize("planner", ["g-mscc", "hcmr", "scc"])
+@pytest.mark.parametrize("planner", planners_for(1))
 def test_hops_stay_inside_an_l_shaped_site(planner) -> None:
     """A hop between lanes of a cell that spans a reflex corner stays inside W.
 
@@ -246,3 +246,47 @@ def test_hops_stay_inside_an_l_shaped_site(planner) -> None:
     sc = Scenario(workspace=site, cracks=CrackNetwork.from_lists([[(1, 0.5), (1.2, 0.5)]]),
                   team=TeamParams(n_robots=1), name="l-site")
     assert_plan_ok(plan(sc, planner=planner))
+
+
+@pytest.mark.parametrize("planner", planners_for(2))
+def test_service_round_a_reflex_corner_stays_inside(planner) -> None:
+    """A crack hugging the reflex corner of an L-shaped site, 1-3 cm inside it.
+
+    Found by ``benchmarks/bench_fuzz.py`` (boundary family, seed 2): every
+    planner's service segment cut the corner, because G_c simplified the
+    crack blind to W (test_cracks_graph.py checks G_c itself).
+    """
+    from shapely.geometry import Polygon
+
+    site = Polygon([(0, 0), (6.506, 0), (6.506, 2.455), (2.708, 2.455), (2.708, 7.494),
+                    (0, 7.494)])
+    crack = [(2.694, 2.54), (2.69, 2.514), (2.679, 2.488), (2.689, 2.462), (2.702, 2.439),
+             (2.727, 2.428), (2.753, 2.439), (2.779, 2.427), (2.805, 2.441)]
+    sc = Scenario(workspace=site, cracks=CrackNetwork.from_lists([crack, [(5, 1), (5.5, 1.2)]]),
+                  team=TeamParams(n_robots=2), name="l-corner")
+    assert_plan_ok(plan(sc, planner=planner))
+
+
+def _l_scenarios() -> st.SearchStrategy[Scenario]:
+    return st.builds(
+        lambda site_net, n: Scenario(workspace=site_net[0], cracks=site_net[1],
+                                     team=TeamParams(n_robots=n), name="hypothesis-l"),
+        l_shaped_sites(), st.integers(1, 3))
+
+
+@settings(max_examples=12, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(sc=_l_scenarios(), seed=st.integers(0, 2**16))
+def test_every_planner_on_l_shaped_sites(sc: Scenario, seed: int) -> None:
+    """Lanes, hops, joints and service paths keep inside an L-shaped site (reason 6 and
+    the rest), with cracks round and across its reflex corner; determinism is the
+    rectangle maps' test (and the slow variant's)."""
+    check_every_planner(sc, seed=seed, determinism=False)
+
+
+@pytest.mark.slow
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(sc=_l_scenarios(), seed=st.integers(0, 2**16))
+def test_every_planner_on_many_l_shaped_sites(sc: Scenario, seed: int) -> None:
+    check_every_planner(sc, seed=seed)
