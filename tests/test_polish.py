@@ -33,3 +33,28 @@ def test_neighbour_two_opt_move_equals_the_dense_one(seed, m, lattice) -> None:
         assert sparse[0] == pytest.approx(dense[0], abs=1e-12)
     else:
         assert not sparse[0] < -1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(g=st.integers(1, 60), v=st.integers(1, 5), seed=st.integers(0, 2**32 - 1),
+       scale=st.floats(1e-4, 10.0), ties=st.booleans())
+def test_best_insertion_is_the_numpy_matrix_argmin(g, v, seed, scale, ties):
+    """The fused or-opt kernel returns the numpy (G, V) cost matrix's first argmin and
+    its value bit for bit (so the polish makes the same moves as before the kernel)."""
+    from doublecover.routing.polish import best_insertion
+
+    rng = np.random.default_rng(seed)
+    a_end = rng.uniform(0, 5, (g, 2))
+    b_start = a_end + rng.normal(0, scale, (g, 2))
+    if ties:  # repeated gaps and variants: the first least (g, v) wins
+        a_end[::2], b_start[::2] = a_end[0], b_start[0]
+    starts = rng.uniform(0, 5, (v, 2))
+    ends = starts + rng.normal(0, scale, (v, 2))
+    inner = rng.uniform(0, 1, v)
+    if ties:
+        starts[1::2], ends[1::2], inner[1::2] = starts[0], ends[0], inner[0]
+    cost = (np.linalg.norm(a_end[:, None, :] - starts[None, :, :], axis=2) + inner[None, :]
+            + np.linalg.norm(ends[None, :, :] - b_start[:, None, :], axis=2)
+            - np.linalg.norm(a_end - b_start, axis=1)[:, None])
+    gi, vi = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    assert best_insertion(a_end, b_start, starts, ends, inner) == (gi, vi, cost[gi, vi])

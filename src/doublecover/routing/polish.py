@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from shapely.geometry import Polygon
 
@@ -69,15 +70,9 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
             gain = (np.linalg.norm(pe - cur_s[k]) + inner[k][var[k]]
                     + np.linalg.norm(cur_e[k] - ns) - np.linalg.norm(pe - ns))
             rest = np.array(order[:pos] + order[pos + 1:])
-            a_end = cur_e[rest]
-            b_start = cur_s[np.roll(rest, -1)]
-            # cost[g, v]: insert k in variant v into the gap after rest[g].
-            cost = (np.linalg.norm(a_end[:, None, :] - starts[k][None, :, :], axis=2)
-                    + inner[k][None, :]
-                    + np.linalg.norm(ends[k][None, :, :] - b_start[:, None, :], axis=2)
-                    - np.linalg.norm(a_end - b_start, axis=1)[:, None])
-            g, v = np.unravel_index(int(np.argmin(cost)), cost.shape)
-            if cost[g, v] < gain - 1e-9:
+            g, v, cost = best_insertion(cur_e[rest], cur_s[np.roll(rest, -1)], starts[k],
+                                        ends[k], inner[k])
+            if cost < gain - 1e-9:
                 rl = rest.tolist()
                 order = rl[:g + 1] + [k] + rl[g + 1:]
                 var[k] = int(v)
@@ -93,6 +88,34 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
     # Rotate so that the first item stays first: the chain's start is unchanged.
     i0 = order.index(0)
     return order[i0:] + order[:i0]
+
+
+@numba.njit(cache=True)
+def best_insertion(a_end: np.ndarray, b_start: np.ndarray, starts: np.ndarray,
+                   ends: np.ndarray, inner: np.ndarray) -> tuple[int, int, float]:
+    """The least insertion cost (g, v, cost) of an item into the gaps of a chain.
+
+    ``cost[g, v] = |a_g - s_v| + inner_v + |e_v - b_g| - |a_g - b_g|``: the
+    item in variant v (start s_v, end e_v, inner length inner_v) between the
+    end ``a_end[g]`` and the start ``b_start[g]`` of gap g; the first least
+    (g, v) in row-major order.  One fused pass, rounding as numpy's
+    ``norm(..., axis=-1)`` (``sqrt(x0 * x0 + x1 * x1)``), so the same answer as
+    pricing the (G, V) matrix with numpy, without its temporaries.
+    """
+    best, bg, bv = np.inf, 0, 0
+    for g in range(a_end.shape[0]):
+        ax, ay, bx, by = a_end[g, 0], a_end[g, 1], b_start[g, 0], b_start[g, 1]
+        dx, dy = ax - bx, ay - by
+        joint = np.sqrt(dx * dx + dy * dy)
+        for v in range(starts.shape[0]):
+            dx, dy = ax - starts[v, 0], ay - starts[v, 1]
+            into = np.sqrt(dx * dx + dy * dy)
+            dx, dy = ends[v, 0] - bx, ends[v, 1] - by
+            out = np.sqrt(dx * dx + dy * dy)
+            c = into + inner[v] + out - joint
+            if c < best:
+                best, bg, bv = c, g, v
+    return bg, bv, best
 
 
 def _reverse_variant(cands: list[Variant], v: int) -> int:
