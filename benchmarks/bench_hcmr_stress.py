@@ -18,10 +18,12 @@ process; the parent reads the child's peak RSS from ``os.wait4`` (its
 planner from its robot paths) of HCMR and of G-mSCC, S-mSCC and mGreedy on
 generated maps: seed s in 0..M-1, density ``20 + 10 (s mod 9)``, N
 ``1 + (s div 9) mod 4``, uniform for even s and Gaussian for odd.  HCMR
-keeps G-mSCC's tour among its candidates, so it never loses to G-mSCC;
-the benchmark counts how often it still loses to S-mSCC or mGreedy.
-``--maps 40`` is the quick version.  HCMR also runs with its regulated tours
-alone (``include_scc_tour=False``) for comparison.
+keeps G-mSCC's tour and S-mSCC's and mGreedy's plans among its candidates
+(``plan_hcmr``'s ``BASELINE_CANDIDATES``), priced by its own objective; the
+benchmark counts how often it still loses to one of them and how often a
+baseline's plan was HCMR's choice.  ``--maps 40`` is the quick version.
+HCMR also runs with its regulated tours alone (``include_scc_tour=False``)
+for comparison.  ``--json PATH`` writes the summary and every map's row.
 """
 
 from __future__ import annotations
@@ -194,6 +196,7 @@ def baseline_case(seed: int) -> dict:
         if name == "hcmr":
             row["hcmr_info_objective_m"] = float(res.info["objective_m"])
             row["hcmr_chose_scc"] = bool(res.info.get("chosen_scc_tour", False))
+            row["hcmr_chose_baseline"] = res.info.get("chosen_baseline")
     return row
 
 
@@ -220,6 +223,8 @@ def summarise_baselines(rows: list[dict]) -> dict:
         out[f"{h}_loses_to_best_baseline"] = sum(g > REL_TOL for g in best)
         out[f"{h}_worst_gap_best_baseline"] = max(best, default=0.0)
     out["scc_tour_chosen"] = sum(r["hcmr_chose_scc"] for r in ok)
+    for b in BASELINES[1:]:
+        out[f"{b}_plan_chosen"] = sum(r.get("hcmr_chose_baseline") == b for r in ok)
     out["hcmr_s_mean"] = float(np.mean([r["hcmr_s"] for r in ok])) if ok else 0.0
     return out
 
@@ -292,6 +297,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--maps", type=int, default=200, help="generated maps (baselines)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (baselines)")
     ap.add_argument("--report", action="store_true", help="write benchmarks/results/...md")
+    ap.add_argument("--json", type=Path, help="write the baselines summary and rows here")
     args = ap.parse_args(argv)
     if args.mode == "_child":
         _child(args.name)
@@ -301,7 +307,13 @@ def main(argv: list[str] | None = None) -> int:
         stress = run_stress()
     if args.mode in ("baselines", "all"):
         base = run_baselines(args.maps, args.jobs)
-        print(json.dumps(summarise_baselines(base), indent=1))
+        summary = summarise_baselines(base)
+        print(json.dumps(summary, indent=1))
+        if args.json:
+            args.json.write_text(json.dumps({"command": "python benchmarks/bench_hcmr_stress.py "
+                                             + " ".join(argv or sys.argv[1:]),
+                                             "machine": machine(), **summary, "rows": base},
+                                            indent=1) + "\n")
     if args.report:
         print("wrote", write_report(stress, base))
     ok = stress is None or all(r.get("ok", False) for r in stress)

@@ -7,6 +7,8 @@ import itertools
 import networkx as nx
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from doublecover.cracks.generator import generate_crack_network
 from doublecover.graphs import TRANSIT, tour_is_eulerian
@@ -247,3 +249,65 @@ def test_deep_instance_has_no_recursion_limit():
         assert sorted(seq) == list(range(len(comp.segments)))
     tour = back_propagate(None, t, [comp.segments[k] for k in res.sequences[0]])
     assert tour_is_eulerian(sim, tour)
+
+
+# ------------------------------------------------- the baselines' plans as candidates
+
+def _objective(prob, robots) -> float:
+    robot, alpha = prob.scenario.robot, prob.scenario.team.alpha
+    return sum(r.length for r in robots) + alpha * max(r.duration(robot) for r in robots)
+
+
+def _baselines_map(seed: int, density: float, n_robots: int, dist: str):
+    """A map of ``benchmarks/bench_hcmr_stress.py baselines`` (the paper's site)."""
+    ws = Scenario.rectangle(4.7, 4.5)
+    net = generate_crack_network(ws, density=density, distribution=dist, rng=seed)
+    return prepare(Scenario(workspace=ws, cracks=net, team=TeamParams(n_robots=n_robots)))
+
+
+def test_plan_hcmr_keeps_a_better_baseline_plan():
+    """Map 9 of the 200 (density 20, N = 2, Gaussian): mGreedy's plan beats HCMR's own
+    tours by 0.3 %; HCMR returns it, priced by its objective, and is then no worse than
+    any baseline run alone with the same seed."""
+    from doublecover.routing import get_planner
+    from doublecover.routing.hcmr import BASELINE_CANDIDATES
+
+    prob = _baselines_map(9, 20, 2, "gaussian").problem
+    res = plan_hcmr(prob, np.random.default_rng(0))
+    own = plan_hcmr(prob, np.random.default_rng(0), include_baselines=False)
+    assert res.info["chosen_baseline"] == "mgreedy"
+    assert own.info["chosen_baseline"] is None
+    assert _objective(prob, res.robots) < _objective(prob, own.robots) * (1 - 1e-9)
+    assert res.info["hcmr_objective_m"] == pytest.approx(_objective(prob, own.robots), rel=1e-12)
+    assert res.info["objective_m"] == pytest.approx(_objective(prob, res.robots), rel=1e-12)
+    for name in ("g-mscc", *BASELINE_CANDIDATES):
+        alone = get_planner(name)(prob, np.random.default_rng(0))
+        assert _objective(prob, res.robots) <= _objective(prob, alone.robots) * (1 + 1e-9)
+    mg = get_planner("mgreedy")(prob, np.random.default_rng(0))
+    assert [r.xy().tolist() for r in res.robots] == [r.xy().tolist() for r in mg.robots]
+
+
+def test_a_baseline_plan_chosen_by_hcmr_passes_the_checker():
+    from checkers import assert_plan_ok
+    from doublecover.pipeline import plan
+
+    sc = _baselines_map(9, 20, 2, "gaussian").problem.scenario
+    p = plan(sc, planner="hcmr", seed=0)
+    assert p.info["chosen_baseline"] == "mgreedy"
+    assert_plan_ok(p, seed_replan=lambda: plan(sc, planner="hcmr", seed=0))
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**16), density=st.floats(20, 45), n_robots=st.integers(1, 3),
+       dist=st.sampled_from(["uniform", "gaussian"]))
+def test_hcmr_is_never_worse_than_a_baseline(seed, density, n_robots, dist):
+    from doublecover.routing import get_planner
+    from doublecover.routing.hcmr import BASELINE_CANDIDATES
+
+    ws = Scenario.rectangle(2.4, 2.0)
+    net = generate_crack_network(ws, density=density, distribution=dist, rng=seed)
+    prob = prepare(Scenario(workspace=ws, cracks=net, team=TeamParams(n_robots=n_robots))).problem
+    res = plan_hcmr(prob, np.random.default_rng(seed))
+    for name in ("g-mscc", *BASELINE_CANDIDATES):
+        alone = get_planner(name)(prob, np.random.default_rng(seed))
+        assert _objective(prob, res.robots) <= _objective(prob, alone.robots) * (1 + 1e-9)

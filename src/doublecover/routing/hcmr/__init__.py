@@ -59,7 +59,15 @@ coster of stage 6) and this module (stage 6, :func:`hcmr_tours`,
    ``max_allocations`` go through the balanced N-way split, together with
    the SCC tour (:func:`~doublecover.routing.tours.scc_tour`, the tour of
    G-mSCC, so that HCMR never does worse than G-mSCC); the least
-   ``sum L + alpha * max t_f`` wins.
+   ``sum L + alpha * max t_f`` wins and is refined.  The plans of the other
+   two baselines of the paper on the same problem, S-mSCC (one SCC tour per
+   equal-area strip) and mGreedy (nearest unserved lane or crack edge), are
+   the last candidates (:data:`BASELINE_CANDIDATES`): priced by the same
+   objective from their robot paths, one replaces HCMR's plan only when
+   strictly lower (relative margin :data:`CANDIDATE_RTOL`), so HCMR's
+   objective is never above G-mSCC's, S-mSCC's or mGreedy's on a problem.
+   They run with a copy of the rng HCMR was given, so each is exactly the
+   plan that baseline makes with the same seed.
 
 Bounded search (what it costs)
 ------------------------------
@@ -80,13 +88,22 @@ segments: each expansion checks its neighbours against M in O(edges)).
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from doublecover.routing import PlanningProblem, RoutingResult, allocate, refine
+from doublecover.routing import (
+    Allocation,
+    Planner,
+    PlanningProblem,
+    RoutingResult,
+    allocate,
+    refine,
+)
+from doublecover.routing.baselines import plan_mgreedy, plan_smscc
 from doublecover.routing.hcmr.basis import (
     CmsSegment,
     Component,
@@ -110,6 +127,8 @@ from doublecover.routing.hcmr.costing import TourCoster
 from doublecover.routing.tours import scc_tour
 
 __all__ = [
+    "BASELINE_CANDIDATES",
+    "CANDIDATE_RTOL",
     "BpMode",
     "CmsResult",
     "CmsSegment",
@@ -128,8 +147,17 @@ __all__ = [
     "hcmr_tours",
     "hierarchical_components",
     "merge_is_valid",
+    "path_objective",
     "plan_hcmr",
 ]
+
+#: Baseline planners whose plans on the same problem are HCMR's last candidates
+#: (G-mSCC's tour is a candidate tour of its own, before the refinement).
+BASELINE_CANDIDATES: dict[str, Planner] = {"s-mscc": plan_smscc, "mgreedy": plan_mgreedy}
+#: A baseline's plan replaces HCMR's only when its objective is lower by more than this
+#: fraction (ties and rounding keep HCMR's own plan).
+CANDIDATE_RTOL = 1e-9
+
 
 @dataclass(frozen=True)
 class HcmrCandidates:
@@ -275,10 +303,58 @@ def _stats(cycles: Sequence[Cycle], hier: Hierarchy, comps: Sequence[Component],
         "cms_relaxed_components": int(sum(r.relaxed for r in results)),
         "n_global_sequences": len(choice_sets),
     }
+def path_objective(problem: PlanningProblem, robots: Sequence[Any]) -> float:
+    """``sum L + alpha * max t_f`` [m] of robot paths, as the split prices a plan."""
+    robot, alpha = problem.scenario.robot, problem.scenario.team.alpha
+    return float(sum(r.length for r in robots)
+                 + alpha * max((r.duration(robot) for r in robots), default=0.0))
+
+
+def _baseline_candidate(problem: PlanningProblem, rng: np.random.Generator, objective: float
+                        ) -> tuple[str, RoutingResult, dict[str, float]] | None:
+    """The baseline plan (:data:`BASELINE_CANDIDATES`) strictly better than ``objective``.
+
+    Every baseline runs with its own copy of ``rng`` (the state HCMR was
+    given), so each is the plan that planner makes alone with the same seed.
+    Returns the best of them with every baseline's objective, or None (with
+    nothing to report) when none beats ``objective``.
+    """
+    best: tuple[str, RoutingResult, float] | None = None
+    priced: dict[str, float] = {}
+    for name, planner in BASELINE_CANDIDATES.items():
+        res = planner(problem, copy.deepcopy(rng))
+        priced[name] = path_objective(problem, res.robots)
+        bar = objective if best is None else best[2]
+        if priced[name] < bar - CANDIDATE_RTOL * abs(bar):
+            best = (name, res, priced[name])
+    return None if best is None else (best[0], best[1], priced)
+
+
+def _best_allocation(problem: PlanningProblem, tours: Sequence[tuple[Triple, ...]],
+                     ids: Sequence[int], scc: tuple[Triple, ...] | None, *,
+                     merge_cells: bool) -> tuple[int, Allocation]:
+    """The least-objective split of ``tours`` (named by ``ids``), then of ``scc``.
+
+    G-mSCC's tour ``scc`` goes last and wins (id -1) only when strictly
+    better; it is skipped when None or already among ``tours``.
+    """
+    best: tuple[int, Allocation] | None = None
+    for i, tour in zip(ids, tours, strict=True):
+        alloc = allocate(problem, tour, merge_cells=merge_cells, regulated=True)
+        if best is None or alloc.split.objective < best[1].split.objective - 1e-12:
+            best = (i, alloc)
+    assert best is not None
+    if scc is not None and scc not in set(tours):
+        alloc = allocate(problem, scc, merge_cells=merge_cells)
+        if alloc.split.objective < best[1].split.objective - 1e-12:
+            best = (-1, alloc)
+    return best
+
+
 def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
               max_allocations: int = 8, restrict_to_bounded: bool = True,
               merge_cells: bool = True, include_scc_tour: bool = True,
-              **search: Any) -> RoutingResult:
+              include_baselines: bool = True, **search: Any) -> RoutingResult:
     """HCMR planner: regulated tours, Morse-bounded set, best balanced split.
 
     Parameters
@@ -300,20 +376,23 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
     include_scc_tour : bool
         Also allocate G-mSCC's tour (:func:`~doublecover.routing.tours.scc_tour`),
         so that the plan is never worse than G-mSCC's.  False leaves only
-        the regulated tours (the set Theorem 1 is about).
+        the regulated tours (the set Theorem 1 is about) and no baseline plan.
+    include_baselines : bool
+        Also S-mSCC's and mGreedy's plans (with ``include_scc_tour`` only).
     **search
         Passed to :func:`hcmr_tours`.
 
     Returns
     -------
     RoutingResult
-        ``info`` holds ``n_candidates``, ``n_morse_bounded``,
-        ``objective_m``, ``chosen_morse_bounded``, the chosen tour's
-        ``morse_max_excess``, ``chosen_scc_tour`` (the SCC tour won) and
-        the search statistics.
+        ``info``: ``n_candidates``, ``n_morse_bounded``, ``objective_m``,
+        ``chosen_morse_bounded``, ``morse_max_excess`` (of HCMR's own tour),
+        ``chosen_scc_tour``, ``chosen_baseline`` (whose plan won, or None)
+        and the search statistics.
     """
     from doublecover.routing.morse import MorseModel, morse_report
 
+    rng0 = copy.deepcopy(rng)  # the baselines' seed state, before the search draws from it
     model = MorseModel(problem)
     cands = hcmr_tours(problem, rng=rng, continuity=model.continuous, **search)
     tours = list(cands.tours)
@@ -323,25 +402,15 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
     bounded = [i for i, r in enumerate(reports) if r.bounded]
     pool = bounded if (bounded and restrict_to_bounded) else list(range(len(tours)))
     pool.sort(key=lambda i: (float(ev["single"][i]), i))
-    best = None
-    for i in pool[:max_allocations]:
-        alloc = allocate(problem, tours[i], merge_cells=merge_cells, regulated=True)
-        if best is None or alloc.split.objective < best[1].split.objective - 1e-12:
-            best = (i, alloc)
-    assert best is not None
-    # G-mSCC's tour is always allocated too (last: it wins only when strictly better).
     scc = tuple(scc_tour(problem.graphs.sim))
-    scc_chosen = False
-    if include_scc_tour and scc not in {tours[i] for i in pool[:max_allocations]}:
-        alloc = allocate(problem, scc, merge_cells=merge_cells)
-        if alloc.split.objective < best[1].split.objective - 1e-12:
-            scc_chosen = True
-            best = (-1, alloc)
-    i, alloc = best
+    i, alloc = _best_allocation(problem, [tours[k] for k in pool[:max_allocations]],
+                                pool[:max_allocations], scc if include_scc_tour else None,
+                                merge_cells=merge_cells)
+    scc_chosen = i < 0
     before = alloc.split.objective
     alloc = refine(problem, alloc)
     report = morse_report(problem, scc, model=model) if scc_chosen else reports[i]
-    info = {
+    info: dict[str, Any] = {
         "n_tours": len(pool[:max_allocations]),
         "n_candidates": len(tours),
         "n_morse_bounded": len(bounded),
@@ -350,7 +419,15 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         "morse_max_excess": float(report.max_excess),
         "chosen_connection_m": float(alloc.chain.connection_lengths().sum()),
         "chosen_scc_tour": scc_chosen,
+        "chosen_baseline": None,
         "vrp_gain_m": float(before - alloc.split.objective),
         **cands.stats,
     }
-    return RoutingResult(alloc.split.robots, alloc.split.connection_length, info=info)
+    won = (_baseline_candidate(problem, rng0, path_objective(problem, alloc.split.robots))
+           if include_scc_tour and include_baselines else None)
+    if won is None:
+        return RoutingResult(alloc.split.robots, alloc.split.connection_length, info=info)
+    name, res, priced = won
+    info.update(chosen_baseline=name, chosen_scc_tour=False, objective_m=priced[name],
+                hcmr_objective_m=float(alloc.split.objective), baseline_objectives_m=priced)
+    return RoutingResult(res.robots, res.connection_length, info=info)
