@@ -18,10 +18,10 @@ process; the parent reads the child's peak RSS from ``os.wait4`` (its
 planner from its robot paths) of HCMR and of G-mSCC, S-mSCC and mGreedy on
 generated maps: seed s in 0..M-1, density ``20 + 10 (s mod 9)``, N
 ``1 + (s div 9) mod 4``, uniform for even s and Gaussian for odd.  HCMR
-keeps G-mSCC's tour and S-mSCC's and mGreedy's plans among its candidates
-(``plan_hcmr``'s ``BASELINE_CANDIDATES``), priced by its own objective; the
-benchmark counts how often it still loses to one of them and how often a
-baseline's plan was HCMR's choice.  ``--maps 40`` is the quick version.
+keeps G-mSCC's tour and mGreedy's plan among its candidates (``plan_hcmr``'s
+``BASELINE_CANDIDATES``), priced by its own objective; the benchmark counts
+how often it still loses to a baseline and how often a baseline's plan was
+HCMR's choice.  ``--maps 40`` is the quick version.
 HCMR also runs with its regulated tours alone (``include_scc_tour=False``)
 for comparison.  ``--json PATH`` writes the summary and every map's row.
 """

@@ -268,7 +268,7 @@ def _baselines_map(seed: int, density: float, n_robots: int, dist: str):
 def test_plan_hcmr_keeps_a_better_baseline_plan():
     """Map 9 of the 200 (density 20, N = 2, Gaussian): mGreedy's plan beats HCMR's own
     tours by 0.3 %; HCMR returns it, priced by its objective, and is then no worse than
-    any baseline run alone with the same seed."""
+    G-mSCC or mGreedy run alone with the same seed."""
     from doublecover.routing import get_planner
     from doublecover.routing.hcmr import BASELINE_CANDIDATES
 

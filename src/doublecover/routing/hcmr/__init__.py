@@ -59,15 +59,17 @@ coster of stage 6) and this module (stage 6, :func:`hcmr_tours`,
    ``max_allocations`` go through the balanced N-way split, together with
    the SCC tour (:func:`~doublecover.routing.tours.scc_tour`, the tour of
    G-mSCC, so that HCMR never does worse than G-mSCC); the least
-   ``sum L + alpha * max t_f`` wins and is refined.  The plans of the other
-   two baselines of the paper on the same problem, S-mSCC (one SCC tour per
-   equal-area strip) and mGreedy (nearest unserved lane or crack edge), are
-   the last candidates (:data:`BASELINE_CANDIDATES`): priced by the same
-   objective from their robot paths, one replaces HCMR's plan only when
-   strictly lower (relative margin :data:`CANDIDATE_RTOL`), so HCMR's
-   objective is never above G-mSCC's, S-mSCC's or mGreedy's on a problem.
-   They run with a copy of the rng HCMR was given, so each is exactly the
-   plan that baseline makes with the same seed.
+   ``sum L + alpha * max t_f`` wins and is refined.  mGreedy's plan on the
+   same problem (nearest unserved lane or crack edge) is the last candidate
+   (:data:`BASELINE_CANDIDATES`): priced by the same objective from its robot
+   paths, it replaces HCMR's plan only when strictly lower (relative margin
+   :data:`CANDIDATE_RTOL`), so HCMR's objective is never above G-mSCC's or
+   mGreedy's on a problem.  It runs with a copy of the rng HCMR was given,
+   so it is exactly the plan mGreedy makes with the same seed.  S-mSCC's
+   plan is not a candidate: it never beat HCMR's on the 200 maps of
+   ``benchmarks/bench_hcmr_stress.py baselines`` (as a candidate: chosen on
+   none) and costs up to minutes on large maps (it re-runs stages 2-6 per
+   strip: 67 s on 1,500 separate cracks, mGreedy 2 s).
 
 Bounded search (what it costs)
 ------------------------------
@@ -103,7 +105,7 @@ from doublecover.routing import (
     allocate,
     refine,
 )
-from doublecover.routing.baselines import plan_mgreedy, plan_smscc
+from doublecover.routing.baselines import plan_mgreedy
 from doublecover.routing.hcmr.basis import (
     CmsSegment,
     Component,
@@ -153,7 +155,7 @@ __all__ = [
 
 #: Baseline planners whose plans on the same problem are HCMR's last candidates
 #: (G-mSCC's tour is a candidate tour of its own, before the refinement).
-BASELINE_CANDIDATES: dict[str, Planner] = {"s-mscc": plan_smscc, "mgreedy": plan_mgreedy}
+BASELINE_CANDIDATES: dict[str, Planner] = {"mgreedy": plan_mgreedy}
 #: A baseline's plan replaces HCMR's only when its objective is lower by more than this
 #: fraction (ties and rounding keep HCMR's own plan).
 CANDIDATE_RTOL = 1e-9
@@ -378,7 +380,7 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         so that the plan is never worse than G-mSCC's.  False leaves only
         the regulated tours (the set Theorem 1 is about) and no baseline plan.
     include_baselines : bool
-        Also S-mSCC's and mGreedy's plans (with ``include_scc_tour`` only).
+        Also mGreedy's plan (:data:`BASELINE_CANDIDATES`; with ``include_scc_tour``).
     **search
         Passed to :func:`hcmr_tours`.
 
