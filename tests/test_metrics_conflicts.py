@@ -1,13 +1,17 @@
-"""metrics.conflicts: the STRtree-filtered count equals the count over every pair of pieces."""
+"""metrics.conflicts and filling_coverage: the STRtree-filtered versions equal the direct ones."""
 
 from __future__ import annotations
 
 import itertools
 
+import numpy as np
+import shapely
+from shapely.geometry import MultiLineString
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from doublecover.metrics import conflicts, count_crossings
+from doublecover.metrics import CRACK_SAMPLE_STEP, conflicts, count_crossings, filling_coverage
 from doublecover.trajectory import Mode, RobotPath, Segment
 from strategies import small_polylines
 
@@ -45,3 +49,33 @@ def teams(draw):
                                               (Mode.SERVICE, Mode.TRANSIT)]))
 def test_conflicts_equal_the_count_over_every_pair(robots, modes):
     assert conflicts(robots, modes=modes) == _every_pair(robots, modes)
+
+
+def _filling_against_the_whole_path(robots, cracks, tol):
+    """Every crack sample tested against the whole service path as one geometry."""
+    service = [s.xy for p in robots for s in p.segments if s.mode is Mode.SERVICE]
+    target = MultiLineString(service)
+    total = hit = 0.0
+    for line in cracks.geoms:
+        xy = shapely.get_coordinates(shapely.segmentize(line, CRACK_SAMPLE_STEP))
+        seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+        w = np.zeros(len(xy))
+        w[:-1] += seg / 2
+        w[1:] += seg / 2
+        total += w.sum()
+        hit += w[shapely.dwithin(shapely.points(xy), target, tol * (1 + 1e-9))].sum()
+    return hit / total
+
+
+@settings(max_examples=100, deadline=None)
+@given(robots=teams(), cracks=st.lists(small_polylines(4), min_size=1, max_size=4),
+       tol=st.sampled_from([0.0, 0.02, 0.15, 0.5]))
+def test_filling_coverage_equals_the_test_against_the_whole_path(robots, cracks, tol):
+    geom = MultiLineString([c for c in cracks])
+    has_service = any(s.mode is Mode.SERVICE for p in robots for s in p.segments)
+    got = filling_coverage(robots, geom, tol)
+    assert 0.0 <= got <= 1.0
+    if has_service:
+        assert got == _filling_against_the_whole_path(robots, geom, tol)
+    else:
+        assert got == 0.0
