@@ -170,10 +170,27 @@ class _Search:
         self.budget = 0
         self.want = 1
         self.found: list[tuple[int, ...]] = []
-        self._segs_at: dict[int, list[int]] = {}
+        segs_at: dict[int, list[int]] = {}
         for k, sg in enumerate(segs):
             for x in sg.nodes:
-                self._segs_at.setdefault(x, []).append(k)
+                segs_at.setdefault(x, []).append(k)
+        # Per segment, once: the segments sharing a vertex with it and how many
+        # vertices they share (a push adds that many incidences to each), and
+        # the vertices it adds to the bridge or cell counters.  The DFS then
+        # walks these short lists instead of every segment at every vertex.
+        self._nbr: list[tuple[tuple[int, int], ...]] = []
+        for sg in segs:
+            shared: dict[int, int] = {}
+            for x in sg.nodes:
+                for j in segs_at[x]:
+                    shared[j] = shared.get(j, 0) + 1
+            self._nbr.append(tuple(shared.items()))
+        self._adj = [frozenset(j for j, _ in nb) for nb in self._nbr]
+        self._is_bridge = [s.kind == "bridge" for s in segs]
+        self._ys = [s.y for s in segs]
+        self._counted = [tuple(s.nodes) if s.kind == "bridge" else tuple(self.cells_at[k])
+                         for k, s in enumerate(segs)]
+        self._valid: dict[tuple[int, int], bool] = {}  # (cycle segment, merged) -> merge test
         self._touch = [0] * len(segs)  # incidences of each segment with visited vertices
         self._frontier: set[int] = set()  # unvisited segments sharing a visited vertex
         self._visited: set[int] = set()
@@ -181,45 +198,48 @@ class _Search:
         self._cell_nodes: dict[int, int] = {}  # vertex -> visited cycles' cells at it
 
     def _update(self, k: int, step: int) -> None:
-        s = self.segs[k]
+        touch, visited, frontier = self._touch, self._visited, self._frontier
         if step > 0:
-            self._visited.add(k)
-            self._frontier.discard(k)
+            visited.add(k)
+            frontier.discard(k)
         else:
-            self._visited.discard(k)
-        for x in s.nodes:
-            for j in self._segs_at[x]:
-                self._touch[j] += step
-                if j not in self._visited:
-                    if self._touch[j] > 0:
-                        self._frontier.add(j)
-                    else:
-                        self._frontier.discard(j)
-        counts = self._bridge_nodes if s.kind == "bridge" else self._cell_nodes
-        for x in (s.nodes if s.kind == "bridge" else self.cells_at[k]):
+            visited.discard(k)
+        for j, c in self._nbr[k]:
+            t = touch[j] = touch[j] + step * c
+            if j not in visited:
+                if t > 0:
+                    frontier.add(j)
+                else:
+                    frontier.discard(j)
+        counts = self._bridge_nodes if self._is_bridge[k] else self._cell_nodes
+        for x in self._counted[k]:
             c = counts.get(x, 0) + step
             if c:
                 counts[x] = c
             else:
                 del counts[x]
-        if step < 0 and self._touch[k] > 0:
-            self._frontier.add(k)
 
     def admissible(self, k: int, merged: int) -> bool:
         """Theorem 1 (ii)-(iii): may segment k (in the frontier) follow the visited ones?"""
         s = self.segs[k]
-        bridge_touch = any(x in self._bridge_nodes for x in s.nodes)
-        if s.kind == "cycle":
-            m_nodes = self.cache.nodes(merged) if merged else frozenset()
-            if s.nodes & m_nodes:
-                return self.cache.merge_is_valid(s.mask, merged)
+        if not self._is_bridge[k]:
+            if merged and not s.nodes.isdisjoint(self.cache.nodes(merged)):
+                key = (k, merged)
+                hit = self._valid.get(key)
+                if hit is None:
+                    hit = self._valid[key] = _merge_test(
+                        self.cache.table, s.mask, merged, self.cache.nodes(s.mask),
+                        self.cache.nodes(merged))
+                return hit
             # Entered from bridges only: at a vertex carrying one of its cells (Thm 1 (iii)).
-            return any(x in self._bridge_nodes for x in self.cells_at[k])
+            bridges = self._bridge_nodes
+            return any(x in bridges for x in self.cells_at[k])
         # A bridge attaches to the merged cycles only where a cell edge is (Thm 1 (iii)).
-        return bridge_touch or any(x in self._cell_nodes for x in s.nodes)
+        bridges, cells = self._bridge_nodes, self._cell_nodes
+        return any(x in bridges or x in cells for x in s.nodes)
 
     def expand(self, visited: int, merged: int, seq: list[int],
-               order_key: np.ndarray) -> bool | _Frame:
+               order_key: list[float]) -> bool | _Frame:
         """Enter a DFS node: a finished answer (bool), or a frame to explore."""
         segs = self.segs
         if len(seq) == len(segs):
@@ -228,14 +248,15 @@ class _Search:
         if visited in self.dead or self.budget <= 0 or len(self.found) >= self.want:
             return False
         self.budget -= 1
-        last = segs[seq[-1]]
+        last = seq[-1]
+        adj, lx, ly, ys = self._adj[last], segs[last].x, segs[last].y, self._ys
         # Only segments touching the visited ones can be admissible.  Those
         # touching the last one first (the tour walks on from it), then sweep
-        # order: ahead of the last segment first, nearest first.
-        cand = sorted(self._frontier, key=lambda k: (
-            not segs[k].nodes & last.nodes, order_key[k] < last.x,
-            abs(order_key[k] - last.x), abs(segs[k].y - last.y), k))
-        return _Frame(visited, merged, cand)
+        # order: ahead of the last segment first, nearest first (k breaks ties,
+        # so sorting the key tuples sorts the segments).
+        keys = sorted([(k not in adj, order_key[k] < lx, abs(order_key[k] - lx),
+                        abs(ys[k] - ly), k) for k in self._frontier])
+        return _Frame(visited, merged, [t[4] for t in keys])
 
     def _push(self, k: int, seq: list[int]) -> None:
         seq.append(k)
@@ -246,10 +267,11 @@ class _Search:
 
     def run(self, first: int, order_key: np.ndarray) -> None:
         """One DFS from segment ``first``."""
+        keys = [float(v) for v in order_key]
         seq: list[int] = []
         self._push(first, seq)
         s0 = self.segs[first]
-        top = self.expand(1 << first, s0.mask if s0.kind == "cycle" else 0, seq, order_key)
+        top = self.expand(1 << first, s0.mask if s0.kind == "cycle" else 0, seq, keys)
         stack = [top] if isinstance(top, _Frame) else []
         n_last = len(self.segs) - 1
         while stack:
@@ -267,13 +289,16 @@ class _Search:
                     break
                 k = frame.cand[frame.pos]
                 frame.pos += 1
+                visited = frame.visited | (1 << k)
+                if visited in self.dead and len(seq) < n_last:
+                    continue  # a known dead end: expand would fail without looking
                 if not self.admissible(k, frame.merged):
                     continue
                 s = self.segs[k]
                 self._push(k, seq)
-                sub = self.expand(frame.visited | (1 << k),
+                sub = self.expand(visited,
                                   frame.merged ^ s.mask if s.kind == "cycle" else frame.merged,
-                                  seq, order_key)
+                                  seq, keys)
                 if isinstance(sub, _Frame):
                     stack.append(sub)
                     pushed = True
