@@ -6,10 +6,9 @@ import itertools
 
 import numpy as np
 import shapely
-from shapely.geometry import MultiLineString
-
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from shapely.geometry import MultiLineString
 
 from doublecover.metrics import CRACK_SAMPLE_STEP, conflicts, count_crossings, filling_coverage
 from doublecover.trajectory import Mode, RobotPath, Segment
