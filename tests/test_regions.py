@@ -11,6 +11,8 @@ give the same plan as planning here.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import shapely
@@ -139,6 +141,22 @@ def test_small_sites_plan_whole_exactly_as_before():
     assert auto_regions(sc) == 1
     assert plan_regions(sc, planner="lawnmower").to_json() == plan(
         sc, planner="lawnmower").to_json()
+
+
+def test_region_work_sets_the_number_of_auto_regions():
+    from doublecover.bench.runner import load_map
+
+    sc, _ = load_map("gen:uniform:100:0:2")  # 2 x 2 paper tiles, ~3,200 s of work
+    work = float(nominal_work(sc.workspace.area, sc.cracks.length, sc.robot))
+    for region_work in (work / 12, work / 5):
+        assert auto_regions(sc, region_work) == math.ceil(work / region_work)
+        assert resolve_regions(sc, "auto", region_work) == auto_regions(sc, region_work)
+    # Smaller regions never cut a paper-sized map; larger ones cut only 3 regions' worth.
+    assert auto_regions(demo_scenario(), 10.0) == 1
+    assert auto_regions(sc, work / 2.5) == 1
+    for bad in (0.0, -5.0, math.inf, math.nan):
+        with pytest.raises(InvalidScenarioError):
+            auto_regions(sc, bad)
 
 
 def test_bad_region_counts_are_refused():

@@ -1,12 +1,11 @@
 """Regions for large sites: cut, plan each region on its own, join into one plan.
 
-A site many times the paper's is cut into regions of about
-:data:`REGION_WORK_S` seconds of nominal work each, every region is planned
-independently (any planner, :func:`doublecover.pipeline.plan` on a
-sub-scenario), in parallel on local processes or a Dask cluster, and the
-region plans are joined into one :class:`~doublecover.trajectory.Plan` whose
-metrics are those of the whole site.  Not to be confused with
-:mod:`doublecover.decomposition.regions` (stage 3, A_c and A_w).
+A site many times the paper's is cut into regions of ``region_work`` (default
+:data:`REGION_WORK_S`) seconds of nominal work each, every region is planned
+independently (any planner, :func:`doublecover.pipeline.plan` on a sub-scenario),
+in parallel on local processes or a Dask cluster, and the region plans are
+joined into one :class:`~doublecover.trajectory.Plan` with the whole site's
+metrics.  Not :mod:`doublecover.decomposition.regions` (stage 3, A_c and A_w).
 
 Choices
 -------
@@ -68,12 +67,11 @@ from doublecover.routing.baselines import clip_cracks
 from doublecover.scenario import CrackNetwork, RobotParams, Scenario, TeamParams
 from doublecover.trajectory import Mode, Plan, RobotPath, Segment
 
-#: Nominal work per region [s]: about one paper-sized (4.7 m x 4.5 m) tile at
-#: density 100 (~800 s: 15 m of cracks, 21 m^2), which HCMR plans in ~1 s.
+#: Default nominal work per region [s] (``region_work``): about one paper-sized
+#: tile at density 100 (~800 s: 15 m of cracks, 21 m^2); HCMR plans it in ~1 s.
 REGION_WORK_S = 800.0
-#: ``auto`` cuts only sites of at least this many regions' work (~2,400 s),
-#: so every map of the paper's size (the densest shared map ~800 s) is
-#: planned in one piece.
+#: ``auto`` cuts only sites of at least this many regions' work (~2,400 s): every
+#: map of the paper's size (the densest shared map ~800 s) is planned whole.
 AUTO_MIN_REGIONS = 3.0
 #: A cut line may miss the balanced one by this share of one region's work
 #: when that lets it cross fewer cracks.
@@ -180,17 +178,22 @@ def _segments(cracks: CrackNetwork) -> _Segments:
                                         for p in cracks.polylines]))
 
 
-def auto_regions(scenario: Scenario) -> int:
+def auto_regions(scenario: Scenario, region_work: float = REGION_WORK_S) -> int:
     """The number of regions ``auto`` cuts ``scenario`` into (1: planned whole).
 
+    One per ``region_work`` [s] of work, none below :data:`AUTO_MIN_REGIONS` x
+    max(``region_work``, :data:`REGION_WORK_S`): paper-sized maps stay whole.
+
     >>> from doublecover.cracks.generator import demo_scenario
-    >>> auto_regions(demo_scenario())
-    1
+    >>> auto_regions(demo_scenario()), auto_regions(demo_scenario(), region_work=100.0)
+    (1, 1)
     """
+    if not (math.isfinite(region_work) and region_work > 0):
+        raise InvalidScenarioError(f"--region-work must be > 0 s, got {region_work!r}")
     work = float(nominal_work(scenario.workspace.area, scenario.cracks.length, scenario.robot))
-    if work < AUTO_MIN_REGIONS * REGION_WORK_S:
+    if work < AUTO_MIN_REGIONS * max(region_work, REGION_WORK_S):
         return 1
-    return math.ceil(work / REGION_WORK_S)
+    return math.ceil(work / region_work)
 
 
 def cut_site(scenario: Scenario, k: int) -> list[Region]:
@@ -527,11 +530,12 @@ def region_owners(plan_: Plan) -> list[list[int]]:
     return [[r["index"] for r in regs if j in r["robots"]] for j in range(len(plan_.robots))]
 
 
-def resolve_regions(scenario: Scenario, regions: int | str) -> int:
+def resolve_regions(scenario: Scenario, regions: int | str,
+                    region_work: float = REGION_WORK_S) -> int:
     """``auto`` or a number of regions, as a number (1: plan the site whole)."""
     if isinstance(regions, str):
         if regions.strip().lower() == "auto":
-            return auto_regions(scenario)
+            return auto_regions(scenario, region_work)
         try:
             regions = int(regions)
         except ValueError:
@@ -546,6 +550,7 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
                  regions: int | str = "auto", jobs: int | None = None,
                  scheduler: str | None = None,
                  extra_timings: dict[str, float] | None = None,
+                 region_work: float = REGION_WORK_S,
                  runner: Callable[[Sequence[RegionTask]], Iterable[RegionResult]] | None = None
                  ) -> Plan:
     """Plan a site in regions (module docstring), or whole when it is small.
@@ -566,6 +571,8 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
         Address of a Dask distributed scheduler; the plan is the same as local.
     extra_timings : dict, optional
         Stage times measured before the scenario existed (crack extraction).
+    region_work : float
+        Nominal work per region [s] of ``auto`` (:func:`auto_regions`).
     runner : callable, optional
         Replaces :func:`run_tasks` (tests).
 
@@ -575,7 +582,7 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
         With the whole site's metrics; ``info["regions"]`` lists each region's
         bounds, work, robots and seed.
     """
-    k = resolve_regions(scenario, regions)
+    k = resolve_regions(scenario, regions, region_work)
     if k == 1:
         return plan(scenario, planner=planner, seed=seed, extra_timings=extra_timings)
     t0 = time.perf_counter()
