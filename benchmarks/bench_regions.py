@@ -12,10 +12,18 @@ Modes: ``whole`` (:func:`doublecover.pipeline.plan`, one piece),
 ``dask`` (the same on a Dask ``LocalCluster`` of 2 worker processes; the
 plan's SHA-256 is compared with the ``regions`` run's).
 
+Each ``--runs`` item is ``k:N:mode[:planner[:regions[:region_work]]]``.
+``--src DIR`` runs another copy of the package (a ``git archive`` of an
+earlier commit: before / after in one sweep), ``--tag`` labels the rows.
+Region runs also record every region's own path, task time and ratios to
+its lower bounds (``per_region``), so ``--compare`` can put two tags side
+by side region by region.
+
 Usage::
 
     python benchmarks/bench_regions.py --runs 1:3:whole,1:3:regions ... --out results.jsonl
-    python benchmarks/bench_regions.py --report results.jsonl --md OUT.md
+    python benchmarks/bench_regions.py --report results.jsonl
+    python benchmarks/bench_regions.py --compare before after --report results.jsonl
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import argparse
 import hashlib
 import json
 import math
+import os
 import resource
 import subprocess
 import sys
@@ -35,26 +44,38 @@ import numpy as np
 MEMORY_CAP = 8_000_000_000
 
 
-def one_run(k: int, n: int, mode: str, planner: str, jobs: int, regions: str) -> dict:
+def one_run(k: int, n: int, mode: str, planner: str, jobs: int, regions: str,
+            region_work: float | None = None) -> dict:
     from doublecover.bench.runner import load_map
     from doublecover.pipeline import plan
-    from doublecover.regions import plan_regions
+    from doublecover.regions import plan_regions, run_tasks
     from doublecover.scenario import TeamParams
 
     sc, _ = load_map(f"gen:uniform:100:0:{k}")
     sc = sc.replace(team=TeamParams(n_robots=n, alpha=sc.team.alpha))
+    per_region: list = []
+
+    def runner(tasks):
+        results = run_tasks(tasks, jobs=jobs)
+        per_region.extend(
+            [r.plan.metrics["total_path_length_m"], r.plan.metrics["task_time_s"],
+             r.plan.metrics["path_to_lower_bound"], r.plan.metrics["time_to_lower_bound"]]
+            for r in results)
+        return results
+
+    work = {} if region_work is None else {"region_work": region_work}
     t0 = time.perf_counter()
     if mode == "whole":
         p = plan(sc, planner=planner, seed=0)
     elif mode == "regions":
-        p = plan_regions(sc, planner=planner, seed=0, regions=regions, jobs=jobs)
+        p = plan_regions(sc, planner=planner, seed=0, regions=regions, runner=runner, **work)
     else:
         from distributed import LocalCluster
 
         with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster:
             p = plan_regions(sc, planner=planner, seed=0, regions=regions,
-                             scheduler=cluster.scheduler_address)
+                             scheduler=cluster.scheduler_address, **work)
     wall = time.perf_counter() - t0
     m = p.metrics
     me, kids = (resource.getrusage(resource.RUSAGE_SELF),
@@ -71,25 +92,32 @@ def one_run(k: int, n: int, mode: str, planner: str, jobs: int, regions: str) ->
             "lb_time_s": m["lower_bound_time_s"], "crack_length_m": m["crack_length_m"],
             "rss_main_mb": main, "rss_worker_mb": child,
             "rss_total_mb": main + workers * child,
+            "region_work": region_work, "per_region": per_region,
             "plan_sha256": hashlib.sha256(p.to_json().encode()).hexdigest()}
 
 
-def run_all(specs: list[str], out: Path, planner_default: str, jobs: int) -> None:
+def run_all(specs: list[str], out: Path, planner_default: str, jobs: int,
+            src: Path | None = None, tag: str = "") -> None:
+    env = dict(os.environ)
+    if src is not None:
+        env["PYTHONPATH"] = str(src.resolve())
     for spec in specs:
         parts = spec.split(":")
         k, n, mode = int(parts[0]), int(parts[1]), parts[2]
         planner = parts[3] if len(parts) > 3 else planner_default
         regions = parts[4] if len(parts) > 4 else "auto"
+        work = parts[5] if len(parts) > 5 else ""
         cmd = ["prlimit", f"--as={MEMORY_CAP}", "--", sys.executable, __file__, "--one",
-               f"{k}:{n}:{mode}:{planner}:{regions}", "--jobs", str(jobs)]
+               f"{k}:{n}:{mode}:{planner}:{regions}:{work}", "--jobs", str(jobs)]
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if proc.returncode == 0:
             row = json.loads(proc.stdout.strip().splitlines()[-1])
+            row["tag"] = tag
         else:
             tail = (proc.stderr.strip().splitlines() or ["?"])[-1]
             row = {"k": k, "area_factor": k * k, "n_robots": n, "mode": mode,
-                   "planner": planner, "error": tail[:200],
+                   "planner": planner, "error": tail[:200], "tag": tag,
                    "wall_s": time.perf_counter() - t0}
         print(json.dumps(row), flush=True)
         with out.open("a", encoding="utf-8") as fh:
@@ -165,24 +193,67 @@ def report(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _key(r: dict) -> tuple:
+    return (r["planner"], r["k"], r["n_robots"], r["mode"], r.get("jobs", 0),
+            r.get("region_work"))
+
+
+def compare(rows: list[dict], before: str, after: str) -> str:
+    """Rows of tag ``after`` against the same runs of tag ``before``, region by region."""
+    from doublecover.bench.suites import machine_line
+
+    old = {_key(r): r for r in rows if r.get("tag") == before and "error" not in r}
+    lines = [machine_line(), "",
+             f"| planner | area factor | N | mode | jobs | region work [s] | regions | "
+             f"CPU {before} / {after} [s] | wall {before} / {after} [s] | "
+             f"RSS total {before} / {after} [MiB] | path {before} / {after} [m] | "
+             f"task time {before} / {after} [s] | per region: path ratio mean / max | "
+             "time ratio mean / max | time / LB mean " + f"{before} / {after} |",
+             "|---|---:|---:|---|---:|---:|---:|---|---|---|---|---|---|---|---|"]
+    for r in sorted((r for r in rows if r.get("tag") == after and "error" not in r), key=_key):
+        b = old.get(_key(r))
+        if b is None:
+            continue
+        pr, pb = np.array(r.get("per_region") or []), np.array(b.get("per_region") or [])
+        if len(pr) and pr.shape == pb.shape:
+            lp, lt = pr[:, 0] / pb[:, 0], pr[:, 1] / pb[:, 1]
+            reg = (f"{lp.mean():.4f} / {lp.max():.4f} | {lt.mean():.4f} / {lt.max():.4f} | "
+                   f"{pb[:, 3].mean():.3f} / {pr[:, 3].mean():.3f}")
+        else:
+            reg = "- | - | -"
+        lines.append(
+            f"| {r['planner']} | {r['area_factor']} | {r['n_robots']} | {r['mode']} | "
+            f"{r['jobs']} | {r.get('region_work') or 800:.0f} | {r['regions']} | "
+            f"{b['cpu_s']:.1f} / {r['cpu_s']:.1f} | {b['wall_s']:.1f} / {r['wall_s']:.1f} | "
+            f"{b['rss_total_mb']:.0f} / {r['rss_total_mb']:.0f} | "
+            f"{b['path_m']:.1f} / {r['path_m']:.1f} | "
+            f"{b['task_time_s']:.0f} / {r['task_time_s']:.0f} | {reg} |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--one", help="k:N:mode:planner:regions (internal: one run, JSON on stdout)")
-    ap.add_argument("--runs", help="comma-separated k:N:mode[:planner[:regions]]")
+    ap.add_argument("--one", help="k:N:mode:planner:regions:work (internal: one run, JSON out)")
+    ap.add_argument("--runs", help="comma-separated k:N:mode[:planner[:regions[:work]]]")
+    ap.add_argument("--src", type=Path, help="the package's src directory to run (default: own)")
+    ap.add_argument("--tag", default="", help="label of this sweep's rows")
+    ap.add_argument("--compare", nargs=2, metavar=("BEFORE", "AFTER"),
+                    help="with --report: the rows of two tags side by side")
     ap.add_argument("--planner", default="hcmr")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("bench_regions.jsonl"))
     ap.add_argument("--report", type=Path, help="a results .jsonl to summarise")
     args = ap.parse_args()
     if args.one:
-        k, n, mode, planner, regions = args.one.split(":")
-        print(json.dumps(one_run(int(k), int(n), mode, planner, args.jobs, regions)))
+        k, n, mode, planner, regions, work = (args.one.split(":") + [""])[:6]
+        print(json.dumps(one_run(int(k), int(n), mode, planner, args.jobs, regions,
+                                 float(work) if work else None)))
         return 0
     if args.report:
         rows = [json.loads(x) for x in args.report.read_text().splitlines() if x.strip()]
-        print(report(rows), end="")
+        print(compare(rows, *args.compare) if args.compare else report(rows), end="")
         return 0
-    run_all(args.runs.split(","), args.out, args.planner, args.jobs)
+    run_all(args.runs.split(","), args.out, args.planner, args.jobs, args.src, args.tag)
     return 0
 
 

@@ -66,16 +66,16 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
             pos = order.index(k)
             prev, nxt = order[pos - 1], order[(pos + 1) % m]
             pe, ns = cur_e[prev], cur_s[nxt]
-            gain = (np.linalg.norm(pe - cur_s[k]) + inner[k][var[k]]
-                    + np.linalg.norm(cur_e[k] - ns) - np.linalg.norm(pe - ns))
+            gain = (_norm(pe - cur_s[k]) + inner[k][var[k]]
+                    + _norm(cur_e[k] - ns) - _norm(pe - ns))
             rest = np.array(order[:pos] + order[pos + 1:])
             a_end = cur_e[rest]
-            b_start = cur_s[np.roll(rest, -1)]
+            b_start = cur_s[np.concatenate((rest[1:], rest[:1]))]
             # cost[g, v]: insert k in variant v into the gap after rest[g].
-            cost = (np.linalg.norm(a_end[:, None, :] - starts[k][None, :, :], axis=2)
+            cost = (_norms(a_end[:, None, :] - starts[k][None, :, :], 2)
                     + inner[k][None, :]
-                    + np.linalg.norm(ends[k][None, :, :] - b_start[:, None, :], axis=2)
-                    - np.linalg.norm(a_end - b_start, axis=1)[:, None])
+                    + _norms(ends[k][None, :, :] - b_start[:, None, :], 2)
+                    - _norms(a_end - b_start, 1)[:, None])
             g, v = np.unravel_index(int(np.argmin(cost)), cost.shape)
             if cost[g, v] < gain - 1e-9:
                 rl = rest.tolist()
@@ -93,6 +93,16 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
     # Rotate so that the first item stays first: the chain's start is unchanged.
     i0 = order.index(0)
     return order[i0:] + order[:i0]
+
+
+def _norm(d: np.ndarray) -> float:
+    """``np.linalg.norm(d)`` of a vector, the same arithmetic without its checks (hot loop)."""
+    return float(np.sqrt(d.dot(d)))
+
+
+def _norms(d: np.ndarray, axis: int) -> np.ndarray:
+    """``np.linalg.norm(d, axis=axis)``, the same arithmetic without its checks."""
+    return np.sqrt(np.add.reduce(d * d, axis=axis))
 
 
 def _reverse_variant(cands: list[Variant], v: int) -> int:
