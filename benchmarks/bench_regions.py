@@ -2,7 +2,7 @@
 
 Maps: k x k mosaics of generated uniform density-100 paper-sized tiles (the
 ``gen:uniform:100:0:k`` maps of ``doublecover bench scaling``).  Each run is a
-fresh subprocess under ``prlimit --as`` (8 GB) so its peak RSS is its own:
+fresh subprocess under ``prlimit --as`` (6 GB) so its peak RSS is its own:
 ``rss_main`` is the planning process, ``rss_worker`` the largest worker
 process (ru_maxrss of the reaped children), ``rss_total`` = main + jobs x
 worker, an upper bound of the whole run's resident memory.
@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-MEMORY_CAP = 8_000_000_000
+MEMORY_CAP = 6_000_000_000
 
 
 def one_run(k: int, n: int, mode: str, planner: str, jobs: int, regions: str,
