@@ -103,29 +103,24 @@ def filling_coverage(robots: tuple[RobotPath, ...], cracks: MultiLineString, tol
     service = [s.xy for p in robots for s in p.segments if s.mode is Mode.SERVICE]
     if not service or cracks.is_empty:
         return 0.0
-    # One STRtree query of every sample against the service pieces: a sample
-    # is within tol of the service path iff it is within tol of one piece, and
-    # the tree tests only the pieces near it (the whole path as one prepared
-    # geometry made every test cost the whole path: most of a large plan's metrics).
+    # Each crack's samples are tested against the service pieces near them (an
+    # STRtree query): a sample is within tol of the service path iff it is
+    # within tol of one piece.  The whole path as one prepared geometry made
+    # every test cost the whole path (most of a large plan's metrics); one
+    # query per crack keeps the memory to the longest crack's samples.
     tree = shapely.STRtree([LineString(xy) for xy in service])
-    lines = list(cracks.geoms)
-    samples = [shapely.get_coordinates(shapely.segmentize(line, CRACK_SAMPLE_STEP))
-               for line in lines]
-    inside = np.zeros(sum(len(xy) for xy in samples), dtype=bool)
-    if len(inside):
-        near = tree.query(shapely.points(np.concatenate(samples)), predicate="dwithin",
-                          distance=tol * (1 + 1e-9))
-        inside[near[0]] = True
     total = hit = 0.0
-    at = 0
-    for xy in samples:
+    for line in cracks.geoms:
+        xy = shapely.get_coordinates(shapely.segmentize(line, CRACK_SAMPLE_STEP))
         seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
         w = np.zeros(len(xy))
         w[:-1] += seg / 2
         w[1:] += seg / 2
+        inside = np.zeros(len(xy), dtype=bool)
+        inside[tree.query(shapely.points(xy), predicate="dwithin",
+                          distance=tol * (1 + 1e-9))[0]] = True
         total += w.sum()
-        hit += w[inside[at:at + len(xy)]].sum()
-        at += len(xy)
+        hit += w[inside].sum()
     return float(hit / total) if total > 0 else 0.0
 
 
