@@ -103,8 +103,12 @@ def filling_coverage(robots: tuple[RobotPath, ...], cracks: MultiLineString, tol
     service = [s.xy for p in robots for s in p.segments if s.mode is Mode.SERVICE]
     if not service or cracks.is_empty:
         return 0.0
-    target = shapely.multilinestrings(service)
-    shapely.prepare(target)
+    # Each crack's samples are tested against the service pieces near them (an
+    # STRtree query): a sample is within tol of the service path iff it is
+    # within tol of one piece.  The whole path as one prepared geometry made
+    # every test cost the whole path (most of a large plan's metrics); one
+    # query per crack keeps the memory to the longest crack's samples.
+    tree = shapely.STRtree([LineString(xy) for xy in service])
     total = hit = 0.0
     for line in cracks.geoms:
         xy = shapely.get_coordinates(shapely.segmentize(line, CRACK_SAMPLE_STEP))
@@ -112,7 +116,9 @@ def filling_coverage(robots: tuple[RobotPath, ...], cracks: MultiLineString, tol
         w = np.zeros(len(xy))
         w[:-1] += seg / 2
         w[1:] += seg / 2
-        inside = shapely.dwithin(shapely.points(xy), target, tol * (1 + 1e-9))
+        inside = np.zeros(len(xy), dtype=bool)
+        inside[tree.query(shapely.points(xy), predicate="dwithin",
+                          distance=tol * (1 + 1e-9))[0]] = True
         total += w.sum()
         hit += w[inside].sum()
     return float(hit / total) if total > 0 else 0.0

@@ -67,8 +67,8 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
             pos = order.index(k)
             prev, nxt = order[pos - 1], order[(pos + 1) % m]
             pe, ns = cur_e[prev], cur_s[nxt]
-            gain = (np.linalg.norm(pe - cur_s[k]) + inner[k][var[k]]
-                    + np.linalg.norm(cur_e[k] - ns) - np.linalg.norm(pe - ns))
+            gain = (_norm(pe - cur_s[k]) + inner[k][var[k]]
+                    + _norm(cur_e[k] - ns) - _norm(pe - ns))
             rest = np.array(order[:pos] + order[pos + 1:])
             g, v, cost = best_insertion(cur_e[rest], cur_s[np.roll(rest, -1)], starts[k],
                                         ends[k], inner[k])
@@ -116,6 +116,11 @@ def best_insertion(a_end: np.ndarray, b_start: np.ndarray, starts: np.ndarray,
             if c < best:
                 best, bg, bv = c, g, v
     return bg, bv, best
+
+
+def _norm(d: np.ndarray) -> float:
+    """``np.linalg.norm(d)`` of a vector, the same arithmetic without its checks (hot loop)."""
+    return float(np.sqrt(d.dot(d)))
 
 
 def _reverse_variant(cands: list[Variant], v: int) -> int:
