@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 from skan.csr import skeleton_to_csgraph
@@ -21,6 +21,7 @@ from doublecover.cracks.pixels import components, label_runs, skeleton_graph
 from doublecover.cracks.raster import raster_to_network
 from doublecover.cracks.rasterize import draw_crack_mask
 from doublecover.cracks.tiles import disjoint_boxes, skeleton_pixels
+from doublecover.scenario import MAX_CRACK_FRACTION
 
 EIGHT = np.ones((3, 3), dtype=bool)
 
@@ -49,7 +50,10 @@ def crack_drawings(draw: st.DrawFn, tile: int) -> tuple[np.ndarray, int]:
             pts[k // 2] = corners[int(rng.integers(len(corners)))]
         lines.append(pts)
     radius = draw(st.integers(0, 4))
-    return draw_crack_mask(lines, (h, w), radius=radius), radius
+    mask = draw_crack_mask(lines, (h, w), radius=radius)
+    # A crack map, not a blot: the reader refuses masks denser than this.
+    assume(mask.mean() <= MAX_CRACK_FRACTION)
+    return mask, radius
 
 
 @settings(max_examples=150, deadline=None)
