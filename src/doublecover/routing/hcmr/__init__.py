@@ -305,6 +305,8 @@ def _stats(cycles: Sequence[Cycle], hier: Hierarchy, comps: Sequence[Component],
         "cms_relaxed_components": int(sum(r.relaxed for r in results)),
         "n_global_sequences": len(choice_sets),
     }
+
+
 def path_objective(problem: PlanningProblem, robots: Sequence[Any]) -> float:
     """``sum L + alpha * max t_f`` [m] of robot paths, as the split prices a plan."""
     robot, alpha = problem.scenario.robot, problem.scenario.team.alpha
