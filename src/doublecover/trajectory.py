@@ -292,6 +292,12 @@ class Plan:
         return cls.from_dict(read_plan_json(path))
 
 
+def team_objective(robots: Sequence[RobotPath], robot: RobotParams, alpha: float) -> float:
+    """``sum L + alpha * max t_f`` [m] of robot paths: the objective every planner minimises."""
+    return float(sum(r.length for r in robots)
+                 + alpha * max((r.duration(robot) for r in robots), default=0.0))
+
+
 def check_finite(robots: Sequence[RobotPath]) -> None:
     """Raise :class:`InvalidScenarioError` at the first non-finite path or crack point.
 

@@ -35,7 +35,7 @@ from doublecover.routing.ordering import order_ends
 from doublecover.routing.polish import new_joint
 from doublecover.routing.split import Split
 from doublecover.scenario import RobotParams
-from doublecover.trajectory import Mode, RobotPath, Segment
+from doublecover.trajectory import Mode, RobotPath, Segment, team_objective
 
 __all__ = ["LENGTH_UNITS", "SOLUTION_LIMIT", "FreeMoves", "Route", "reorder_split", "solve_routes"]
 
@@ -333,8 +333,7 @@ def reorder_split(chain: Chain, split: Split, *, robot: RobotParams, alpha: floa
         segs, c = _robot_path(chain, route, None if starts is None else starts[v], moves)
         paths.append(RobotPath(tuple(segs)))
         conn += c
-    objective = (sum(p.length for p in paths)
-                 + alpha * max(p.duration(robot) for p in paths))
+    objective = team_objective(paths, robot, alpha)
     if objective < split.objective - 1e-9:
         return Split((), tuple(paths), float(objective), float(conn))
     return split

@@ -127,6 +127,7 @@ from doublecover.routing.hcmr.cms import (
 )
 from doublecover.routing.hcmr.costing import TourCoster
 from doublecover.routing.tours import scc_tour
+from doublecover.trajectory import team_objective
 
 __all__ = [
     "BASELINE_CANDIDATES",
@@ -309,9 +310,7 @@ def _stats(cycles: Sequence[Cycle], hier: Hierarchy, comps: Sequence[Component],
 
 def path_objective(problem: PlanningProblem, robots: Sequence[Any]) -> float:
     """``sum L + alpha * max t_f`` [m] of robot paths, as the split prices a plan."""
-    robot, alpha = problem.scenario.robot, problem.scenario.team.alpha
-    return float(sum(r.length for r in robots)
-                 + alpha * max((r.duration(robot) for r in robots), default=0.0))
+    return team_objective(robots, problem.scenario.robot, problem.scenario.team.alpha)
 
 
 def _baseline_candidate(problem: PlanningProblem, rng: np.random.Generator, objective: float
