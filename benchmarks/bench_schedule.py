@@ -2,10 +2,13 @@
 
 For every shared map (80: 32 uniform PNGs, 48 gaussian .mat files), fitted
 to the paper's 4.7 m x 4.5 m site, N = 3: plan with ``hcmr`` and with
-``lawnmower`` (the same prepared problem), without deconfliction, then run
-:func:`doublecover.schedule.deconflict` on each plan and report close
-approaches in nominal time before and after (``conflicts_timed``, at the
-simulator's safety distance), the makespan growth and the inserted waiting.
+``lawnmower`` (the same prepared problem), without deconfliction and with it
+(the pipeline's: :func:`doublecover.schedule.deconflict` on the planner's
+plan and, up to ``pipeline.DECONFLICT_CANDIDATES``, on its alternatives, the
+cheapest after its waits kept), and report close approaches in nominal time
+before and after (``conflicts_timed``, at the simulator's safety distance),
+the makespan growth against the plan without deconfliction and the inserted
+waiting.
 Maps are keyed by their path under the crack-map folder (the two gaussian
 sets reuse file names).  Deconfliction may pull a robot over beside its path
 inside the site's free space (``space=scenario.centre_space``, as the
@@ -19,10 +22,10 @@ pipeline does).  Prints one line per map and planner and the summary;
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import statistics
 import sys
-import time
 from pathlib import Path
 
 from doublecover.bench.data import all_maps, crackmaps_dir
@@ -32,11 +35,11 @@ from doublecover.pipeline import plan, prepare
 from doublecover.scenario import RobotParams, Scenario, TeamParams
 from doublecover.schedule import (
     ScheduleSettings,
-    deconflict,
     makespan,
     schedule_safety_distance,
     timed_conflicts,
 )
+from doublecover.trajectory import team_objective
 
 
 def map_key(path: Path) -> str:
@@ -57,18 +60,25 @@ def run_map(path: Path, planners: list[str], settings: ScheduleSettings) -> list
     for name in planners:
         p = plan(sc, planner=name, prepared=prep, deconflict=False)
         before = timed_conflicts(p.robots, robot, distance=d, dt=settings.dt)
-        t0 = time.perf_counter()
-        robots, rep = deconflict(p.robots, robot, settings=settings, space=sc.centre_space)
-        took = time.perf_counter() - t0
-        after = timed_conflicts(robots, robot, distance=d, dt=settings.dt)
-        m0, m1 = makespan(p.robots, robot), makespan(robots, robot)
+        # The pipeline's deconfliction: the planner's plan or one of its alternatives,
+        # whichever is cheapest after its waits (pipeline._deconflict_best).
+        q = plan(sc, planner=name, prepared=prep, deconflict=True, schedule=settings)
+        rep = q.info["deconfliction"]
+        after = timed_conflicts(q.robots, robot, distance=d, dt=settings.dt)
+        m0, m1 = makespan(p.robots, robot), makespan(q.robots, robot)
+        o0, o1 = team_objective(p.robots, robot, sc.team.alpha), rep["objective_m"]
         rows.append({"map": map_key(path), "planner": name, "before": len(before),
                      "after": len(after), "makespan_s": m0, "makespan_after_s": m1,
-                     "growth": (m1 - m0) / m0 if m0 > 0 else 0.0, "waiting_s": rep.waiting_s,
-                     "rounds": rep.rounds, "fallback": rep.fallback_rounds,
-                     "unresolved": rep.unresolved, "pullovers": rep.pullovers,
-                     "added_length_m": rep.pullover_length_m,
-                     "time_s": took})
+                     "growth": (m1 - m0) / m0 if m0 > 0 else 0.0,
+                     "objective_m": o0, "objective_after_m": o1,
+                     "objective_growth": (o1 - o0) / o0 if o0 > 0 else 0.0,
+                     "own_makespan_after_s": rep["makespan_after_s"] if rep["chosen"] == "planner"
+                     else None,
+                     "waiting_s": rep["waiting_s"], "rounds": rep["rounds"],
+                     "fallback": rep["fallback_rounds"], "unresolved": rep["unresolved"],
+                     "pullovers": rep["pullovers"], "added_length_m": rep["pullover_length_m"],
+                     "plans_scheduled": rep["plans_scheduled"], "chosen": rep["chosen"],
+                     "time_s": q.timings["schedule"]})
     return rows
 
 
@@ -86,13 +96,18 @@ def summary(rows: list[dict], planner: str) -> dict[str, float]:
             "waiting_max_s": max(x["waiting_s"] for x in r),
             "fallback_maps": sum(x["fallback"] > 0 for x in r),
             "pullover_maps": sum(x.get("pullovers", 0) > 0 for x in r),
+            "growth_median": statistics.median(g),
+            "objective_growth_mean": statistics.fmean(x.get("objective_growth", 0.0) for x in r),
+            "alternative_maps": sum(x.get("chosen", "planner") != "planner" for x in r),
+            "plans_mean": statistics.fmean(x.get("plans_scheduled", 1) for x in r),
             "time_mean_s": statistics.fmean(x["time_s"] for x in r),
             "time_max_s": max(x["time_s"] for x in r)}
 
 
 def report(rows: list[dict], planners: list[str], command: str, total: int,
            settings: ScheduleSettings, distance: float) -> str:
-    lines = ["# Plan-level deconfliction on the shared maps (2026-12-15)", "",
+    date = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d")
+    lines = [f"# Plan-level deconfliction on the shared maps ({date})", "",
              machine_line(), "", f"Command: `{command}`", "",
              f"{len({r['map'] for r in rows if r['planner'] == planners[0]})} of {total} shared "
              "maps (keyed by folder and name: Gaussian1 and Gaussian2 reuse file names), N = 3, "
@@ -101,29 +116,56 @@ def report(rows: list[dict], planners: list[str], command: str, total: int,
              f"{settings.dt} s at the simulator's safety distance {distance:.3f} m; the "
              f"deconfliction keeps {distance + settings.margin:.3f} m (margin "
              f"{settings.margin} m).  Makespan = slowest robot's nominal finishing time.", "",
+             "Growth is measured against the plan the planner makes without deconfliction; "
+             "the deconfliction may schedule the planner's alternatives too and keep the one "
+             "cheapest after its waits (`plans` scheduled per map, mean; `alternative`: maps "
+             "where one won).", "",
              "| planner | maps | conflicts_timed before (maps) | after (maps) | makespan growth "
-             "mean | max | waiting mean [s] | max [s] | fallback maps | pull-over maps | "
+             "mean | median | max | objective growth mean | waiting mean [s] | max [s] | "
+             "fallback maps | pull-over maps | plans | alternative | "
              "deconflict time mean [s] | max [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in planners:
         s = summary(rows, name)
         if s:
             lines.append(
                 f"| {name} | {s['maps']} | {s['before_total']} ({s['maps_with_conflicts_before']})"
                 f" | {s['after_total']} ({s['maps_with_conflicts_after']}) | "
-                f"{100 * s['growth_mean']:.2f} % | {100 * s['growth_max']:.2f} % | "
+                f"{100 * s['growth_mean']:.2f} % | {100 * s['growth_median']:.2f} % | "
+                f"{100 * s['growth_max']:.2f} % | {100 * s['objective_growth_mean']:.2f} % | "
                 f"{s['waiting_mean_s']:.1f} | {s['waiting_max_s']:.1f} | {s['fallback_maps']} | "
-                f"{s['pullover_maps']} | {s['time_mean_s']:.2f} | {s['time_max_s']:.2f} |")
+                f"{s['pullover_maps']} | {s['plans_mean']:.2f} | {s['alternative_maps']} | "
+                f"{s['time_mean_s']:.2f} | {s['time_max_s']:.2f} |")
+    lines += _versus(rows, planners)
     lines += ["", "## Per map", "",
               "| map | planner | before | after | makespan [s] | after [s] | growth | "
-              "waiting [s] | rounds | fallback | pull-overs | time [s] |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "waiting [s] | rounds | fallback | pull-overs | plans | chosen | time [s] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['map']} | {r['planner']} | {r['before']} | {r['after']} | "
                      f"{r['makespan_s']:.1f} | {r['makespan_after_s']:.1f} | "
                      f"{100 * r['growth']:.2f} % | {r['waiting_s']:.1f} | {r['rounds']} | "
-                     f"{r['fallback']} | {r.get('pullovers', 0)} | {r['time_s']:.2f} |")
+                     f"{r['fallback']} | {r.get('pullovers', 0)} | {r.get('plans_scheduled', 1)} | "
+                     f"{r.get('chosen', 'planner')} | {r['time_s']:.2f} |")
     return "\n".join(lines) + "\n"
+
+
+def _versus(rows: list[dict], planners: list[str]) -> list[str]:
+    """Mean per-map ratio of the first planner's makespan to each other's, before and
+    after deconfliction (the maps both planned)."""
+    out: list[str] = []
+    first = {r["map"]: r for r in rows if r["planner"] == planners[0]}
+    for other in planners[1:]:
+        pairs = [(first[r["map"]], r) for r in rows if r["planner"] == other and r["map"] in first]
+        if not pairs:
+            continue
+        before = statistics.fmean(a["makespan_s"] / b["makespan_s"] for a, b in pairs)
+        after = statistics.fmean(a["makespan_after_s"] / b["makespan_after_s"] for a, b in pairs)
+        faster = sum(a["makespan_after_s"] < b["makespan_after_s"] for a, b in pairs)
+        out += ["", f"{planners[0]} / {other} makespan, mean per-map ratio over {len(pairs)} "
+                f"maps: {before:.3f} nominal, {after:.3f} deconflicted ({planners[0]} faster "
+                f"after deconfliction on {faster} maps)."]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,15 +13,18 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString, box
 
 from checkers import assert_plan_ok
-from doublecover.pipeline import plan
+from doublecover.pipeline import DECONFLICT_CANDIDATES, plan, prepare
+from doublecover.routing import get_planner
 from doublecover.scenario import CrackNetwork, RobotParams, Scenario, TeamParams
 from doublecover.schedule import (
     deconflict,
     insert_pullover,
+    makespan,
     schedule_safety_distance,
     timed_conflicts,
 )
-from doublecover.trajectory import Mode, RobotPath, Segment
+from doublecover.trajectory import Mode, RobotPath, Segment, team_objective
+from strategies import WORKSPACE, crack_networks
 from test_schedule import crossing_teams
 
 ROBOT = RobotParams()
@@ -143,3 +146,53 @@ def test_deconflicted_plan_keeps_every_invariant() -> None:
         rep = p.info["deconfliction"]
         assert p.metrics["conflicts_timed"] == 0 or rep["unresolved"] > 0
         assert p.metrics["conflicts_timed"] == 0
+
+
+def _objective(robots: tuple[RobotPath, ...], sc: Scenario) -> float:
+    return team_objective(robots, sc.robot, sc.team.alpha)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(crack_networks(), st.integers(2, 3))
+def test_deconfliction_keeps_the_cheapest_candidate_after_its_waits(cracks: CrackNetwork,
+                                                                    n: int) -> None:
+    """The pipeline schedules HCMR's plan and its alternatives and keeps the cheapest
+    after deconfliction: never dearer than deconflicting the planner's own plan, the
+    report's figures are the plans', and the kept plan holds every invariant."""
+    sc = Scenario(workspace=WORKSPACE, cracks=cracks, team=TeamParams(n_robots=n))
+    off = plan(sc, planner="hcmr")
+    on = plan(sc, planner="hcmr", deconflict=True)
+    rep = on.info["deconfliction"]
+    assert_plan_ok(on)
+    own, _ = deconflict(off.robots, sc.robot, space=sc.centre_space)
+    assert rep["objective_m"] == pytest.approx(_objective(on.robots, sc), rel=1e-12)
+    assert rep["objective_m"] <= _objective(own, sc) * (1 + 1e-9)
+    assert rep["planner_objective_m"] == pytest.approx(_objective(off.robots, sc), rel=1e-12)
+    assert rep["planner_makespan_s"] == pytest.approx(makespan(off.robots, sc.robot), rel=1e-12)
+    assert 1 <= rep["plans_scheduled"] <= DECONFLICT_CANDIDATES
+    if rep["chosen"] == "planner":
+        assert all(len(a.segments) == len(b.segments) and all(
+            x.mode is y.mode and x.wait == y.wait and np.array_equal(x.xy, y.xy)
+            for x, y in zip(a.segments, b.segments, strict=True))
+            for a, b in zip(on.robots, own, strict=True))
+    assert on.metrics["conflicts_timed"] == 0 or rep["unresolved"] > 0
+
+
+def test_hcmr_alternatives_are_built_no_dearer_than_ranked() -> None:
+    """Every alternative HCMR offers builds into a plan of the team size whose objective
+    is at most the one it was ranked by, with every crack edge serviced."""
+    cracks = CrackNetwork.from_lists([[(0.5, 0.5), (2.5, 0.6)], [(0.6, 1.6), (2.4, 1.4)],
+                                      [(1.5, 0.3), (1.4, 1.8)], [(2.6, 0.2), (2.8, 1.8)]])
+    sc = Scenario(workspace=Scenario.rectangle(3.0, 2.0), cracks=cracks,
+                  team=TeamParams(n_robots=3))
+    problem = prepare(sc).problem
+    result = get_planner("hcmr")(problem, np.random.default_rng(0))
+    assert result.alternatives, "HCMR found no alternative on a four-crack map"
+    service = problem.crack_graph.service_length
+    for alt in result.alternatives:
+        built = alt.build()
+        assert len(built.robots) == 3 and not built.alternatives
+        assert _objective(built.robots, sc) <= alt.objective * (1 + 1e-9), alt.name
+        serviced = sum(s.length for p in built.robots for s in p.segments
+                       if s.mode is Mode.SERVICE)
+        assert serviced == pytest.approx(service, rel=1e-9), alt.name

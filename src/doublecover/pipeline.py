@@ -14,6 +14,7 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from shapely import affinity
@@ -23,11 +24,11 @@ from doublecover.cracks.graph import build_crack_graph
 from doublecover.decomposition import decompose
 from doublecover.graphs import build_global_graphs
 from doublecover.metrics import evaluate
-from doublecover.routing import Conditions, PlanningProblem, get_planner
+from doublecover.routing import Conditions, PlanningProblem, RoutingResult, get_planner
 from doublecover.scenario import Scenario
-from doublecover.schedule import ScheduleSettings
+from doublecover.schedule import DeconflictionReport, ScheduleSettings, makespan
 from doublecover.schedule import deconflict as deconflict_paths
-from doublecover.trajectory import Plan, RobotPath
+from doublecover.trajectory import Plan, RobotPath, team_objective
 
 
 def _rotation(angle: float) -> np.ndarray:
@@ -200,6 +201,61 @@ def plan_auto_angle(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     return dataclasses.replace(out, info=info)
 
 
+#: Plans the deconfliction schedules at most: the planner's own, then its
+#: alternatives (:attr:`RoutingResult.alternatives`) in the order of their objective.
+DECONFLICT_CANDIDATES = 6
+
+
+def _deconflict_best(result: RoutingResult, scenario: Scenario,
+                     schedule: ScheduleSettings | None
+                     ) -> tuple[RoutingResult, tuple[RobotPath, ...], dict[str, Any]]:
+    """The planner's plan, or one of its alternatives, deconflicted: whichever has the
+    least ``sum L + alpha max t_f`` after its waits and pull-overs.
+
+    Waits on a balanced team cost makespan nearly one for one, and how many a
+    plan needs depends on when its robots meet, which nominal cost does not
+    see: a plan 0.5 % dearer may need no waiting at all.  The planner's own
+    plan is deconflicted first, then its alternatives in the order of their
+    nominal objective, up to :data:`DECONFLICT_CANDIDATES` plans; since
+    deconfliction never lowers the objective, the search stops at the first
+    alternative whose nominal objective is no better than the best found
+    after deconfliction (and skips one whose objective equals one tried:
+    the same split found twice).  Returns the chosen plan (as the planner's
+    result), its deconflicted paths and the report for ``info``, with the
+    planner's own plan's nominal makespan and objective to measure the
+    growth against.
+    """
+    robot, alpha = scenario.robot, scenario.team.alpha
+    own = team_objective(result.robots, robot, alpha)
+    queue = sorted(result.alternatives, key=lambda a: a.objective)
+    best: tuple[float, RoutingResult, tuple[RobotPath, ...], DeconflictionReport] | None = None
+    tried = [own]  # objectives as ranked, to skip a split found twice
+    name = chosen = "planner"
+    candidate: RoutingResult | None = result
+    n_scheduled = 0
+    while candidate is not None and n_scheduled < DECONFLICT_CANDIDATES:
+        n_scheduled += 1
+        paths, rep = deconflict_paths(_rotate_paths(candidate.robots, scenario.sweep_angle),
+                                      robot, settings=schedule, space=scenario.centre_space)
+        value = team_objective(paths, robot, alpha)
+        if best is None or value < best[0] - 1e-9 * abs(best[0]):
+            best, chosen = (value, candidate, paths, rep), name
+        candidate = None
+        while queue and candidate is None:
+            alt = queue.pop(0)
+            if alt.objective >= best[0]:
+                queue = []
+            elif all(abs(alt.objective - t) > 1e-9 * abs(t) for t in tried):
+                tried.append(alt.objective)
+                candidate, name = alt.build(), alt.name
+    assert best is not None
+    _, chosen_result, paths, rep = best
+    report = {**rep.to_dict(), "plans_scheduled": n_scheduled, "chosen": chosen,
+              "planner_makespan_s": makespan(result.robots, robot),
+              "planner_objective_m": own, "objective_m": best[0]}
+    return chosen_result, paths, report
+
+
 def _objective(p: Plan) -> float:
     m = p.metrics
     return float(m["total_path_length_m"]) + p.scenario.team.alpha * float(m["task_time_s"])
@@ -250,13 +306,14 @@ def plan(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     timings = {**dict(extra_timings or {}), **prep.timings, "routing": t1 - t0}
     robots = _rotate_paths(result.robots, scenario.sweep_angle)
     info = dict(result.info)
+    connection = result.connection_length
     if deconflict and scenario.team.n_robots > 1:
-        robots, report = deconflict_paths(robots, scenario.robot, settings=schedule,
-                                          space=scenario.centre_space)
+        result, robots, report = _deconflict_best(result, scenario, schedule)
         timings["schedule"] = time.perf_counter() - t1
-        info["deconfliction"] = report.to_dict()
+        connection = result.connection_length
+        info = {**result.info, "deconfliction": report}
     out = Plan(planner=planner, scenario=scenario, robots=robots,
-               connection_length=result.connection_length, timings=timings,
+               connection_length=connection, timings=timings,
                info=info, seed=seed)
     metrics = evaluate(out, service_length=problem.crack_graph.service_length,
                        free_area=float(problem.decomposition.to_sense.area), timings=timings,

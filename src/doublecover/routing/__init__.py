@@ -127,11 +127,37 @@ class RoutingResult:
         Length of the connections the realiser inserted, kept in the paths [m].
     info : dict
         Planner-specific facts, JSON-ready.
+    alternatives : tuple of Alternative
+        Other plans the planner found on the way, nearly as good, built on
+        demand; the pipeline's deconfliction may pick one of them when its
+        schedule needs less waiting (:func:`doublecover.pipeline.plan`).
+        Empty for most planners.
     """
 
     robots: tuple[RobotPath, ...]
     connection_length: float
     info: dict[str, Any] = field(default_factory=dict)
+    alternatives: tuple[Alternative, ...] = ()
+
+
+@dataclass(frozen=True)
+class Alternative:
+    """A candidate plan a planner did not choose, built only when asked for.
+
+    Attributes
+    ----------
+    name : str
+        What it is (e.g. ``tour 3``, ``mgreedy``), for the plan's info.
+    objective : float
+        Its ``sum L + alpha max t_f`` [m] as the planner ranked it (before any
+        refinement ``build`` applies, so at least the built plan's).
+    build : callable
+        Returns the plan as a :class:`RoutingResult` (no alternatives).
+    """
+
+    name: str
+    objective: float
+    build: Callable[[], RoutingResult] = field(repr=False, compare=False)
 
 
 Planner = Callable[[PlanningProblem, np.random.Generator], RoutingResult]
@@ -199,5 +225,5 @@ def planner_names() -> list[str]:
     return sorted(PLANNERS)
 
 
-__all__ = ["Allocation", "Conditions", "Planner", "PlanningProblem", "RoutingResult", "allocate",
-           "get_planner", "planner_names", "refine"]
+__all__ = ["Allocation", "Alternative", "Conditions", "Planner", "PlanningProblem",
+           "RoutingResult", "allocate", "get_planner", "planner_names", "refine"]

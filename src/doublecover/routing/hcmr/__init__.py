@@ -91,6 +91,7 @@ segments: each expansion checks its neighbours against M in O(edges)).
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -99,6 +100,7 @@ import numpy as np
 
 from doublecover.routing import (
     Allocation,
+    Alternative,
     Planner,
     PlanningProblem,
     RoutingResult,
@@ -313,45 +315,87 @@ def path_objective(problem: PlanningProblem, robots: Sequence[Any]) -> float:
     return team_objective(robots, problem.scenario.robot, problem.scenario.team.alpha)
 
 
-def _baseline_candidate(problem: PlanningProblem, rng: np.random.Generator, objective: float
-                        ) -> tuple[str, RoutingResult, dict[str, float]] | None:
-    """The baseline plan (:data:`BASELINE_CANDIDATES`) strictly better than ``objective``.
+def _baseline_plans(problem: PlanningProblem, rng: np.random.Generator
+                    ) -> dict[str, tuple[RoutingResult, float]]:
+    """Every baseline's plan (:data:`BASELINE_CANDIDATES`) with its objective.
 
     Every baseline runs with its own copy of ``rng`` (the state HCMR was
     given), so each is the plan that planner makes alone with the same seed.
-    Returns the best of them with every baseline's objective, or None (with
-    nothing to report) when none beats ``objective``.
     """
-    best: tuple[str, RoutingResult, float] | None = None
-    priced: dict[str, float] = {}
+    out = {}
     for name, planner in BASELINE_CANDIDATES.items():
         res = planner(problem, copy.deepcopy(rng))
-        priced[name] = path_objective(problem, res.robots)
-        bar = objective if best is None else best[2]
-        if priced[name] < bar - CANDIDATE_RTOL * abs(bar):
-            best = (name, res, priced[name])
-    return None if best is None else (best[0], best[1], priced)
+        out[name] = (res, path_objective(problem, res.robots))
+    return out
 
 
-def _best_allocation(problem: PlanningProblem, tours: Sequence[tuple[Triple, ...]],
-                     ids: Sequence[int], scc: tuple[Triple, ...] | None, *,
-                     merge_cells: bool) -> tuple[int, Allocation]:
-    """The least-objective split of ``tours`` (named by ``ids``), then of ``scc``.
+def _best_baseline(plans: dict[str, tuple[RoutingResult, float]], objective: float
+                   ) -> str | None:
+    """The baseline strictly better than ``objective`` (the best of them), or None."""
+    best: str | None = None
+    for name, (_, value) in plans.items():
+        bar = objective if best is None else plans[best][1]
+        if value < bar - CANDIDATE_RTOL * abs(bar):
+            best = name
+    return best
 
-    G-mSCC's tour ``scc`` goes last and wins (id -1) only when strictly
-    better; it is skipped when None or already among ``tours``.
+
+def _allocations(problem: PlanningProblem, tours: Sequence[tuple[Triple, ...]],
+                 ids: Sequence[int], scc: tuple[Triple, ...] | None, *,
+                 merge_cells: bool) -> tuple[int, dict[int, Allocation]]:
+    """The split of each of ``tours`` (named by ``ids``) and of ``scc`` (id -1), and
+    the id of the least objective.
+
+    G-mSCC's tour ``scc`` goes last and wins only when strictly better; it is
+    skipped when None or already among ``tours``.
     """
-    best: tuple[int, Allocation] | None = None
+    allocs: dict[int, Allocation] = {}
+    best: int | None = None
     for i, tour in zip(ids, tours, strict=True):
-        alloc = allocate(problem, tour, merge_cells=merge_cells, regulated=True)
-        if best is None or alloc.split.objective < best[1].split.objective - 1e-12:
-            best = (i, alloc)
+        allocs[i] = allocate(problem, tour, merge_cells=merge_cells, regulated=True)
+        if best is None or allocs[i].split.objective < allocs[best].split.objective - 1e-12:
+            best = i
     assert best is not None
     if scc is not None and scc not in set(tours):
-        alloc = allocate(problem, scc, merge_cells=merge_cells)
-        if alloc.split.objective < best[1].split.objective - 1e-12:
-            best = (-1, alloc)
-    return best
+        allocs[-1] = allocate(problem, scc, merge_cells=merge_cells)
+        if allocs[-1].split.objective < allocs[best].split.objective - 1e-12:
+            best = -1
+    return best, allocs
+
+
+def _alternatives(problem: PlanningProblem, info: dict[str, Any], best: int,
+                  baseline: str | None, allocs: dict[int, Allocation], refined: Allocation,
+                  baselines: dict[str, tuple[RoutingResult, float]]) -> tuple[Alternative, ...]:
+    """Every candidate HCMR did not choose, as :class:`Alternative` plans.
+
+    ``best`` is the tour whose refined split is ``refined`` and ``baseline``
+    the baseline that beat it (None: none did, the tour is the plan).  Other
+    tours' splits are refined (:func:`~doublecover.routing.refine`) only when
+    built.
+    """
+
+    def tour_plan(i: int) -> RoutingResult:
+        alloc = refined if i == best else refine(problem, allocs[i])
+        return RoutingResult(alloc.split.robots, alloc.split.connection_length, info={
+            **info, "objective_m": float(alloc.split.objective), "chosen_scc_tour": i < 0,
+            "chosen_baseline": None, "alternative": _tour_name(i)})
+
+    def baseline_plan(name: str) -> RoutingResult:
+        res, value = baselines[name]
+        return RoutingResult(res.robots, res.connection_length, info={
+            **info, "objective_m": value, "chosen_scc_tour": False, "chosen_baseline": name,
+            "alternative": name})
+
+    out = [Alternative(_tour_name(i), float((refined if i == best else a).split.objective),
+                       functools.partial(tour_plan, i))
+           for i, a in allocs.items() if baseline is not None or i != best]
+    out += [Alternative(name, value, functools.partial(baseline_plan, name))
+            for name, (_, value) in baselines.items() if name != baseline]
+    return tuple(out)
+
+
+def _tour_name(i: int) -> str:
+    return "scc tour" if i < 0 else f"tour {i}"
 
 
 def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
@@ -406,12 +450,12 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
     pool = bounded if (bounded and restrict_to_bounded) else list(range(len(tours)))
     pool.sort(key=lambda i: (float(ev["single"][i]), i))
     scc = tuple(scc_tour(problem.graphs.sim))
-    i, alloc = _best_allocation(problem, [tours[k] for k in pool[:max_allocations]],
-                                pool[:max_allocations], scc if include_scc_tour else None,
-                                merge_cells=merge_cells)
+    i, allocs = _allocations(problem, [tours[k] for k in pool[:max_allocations]],
+                             pool[:max_allocations], scc if include_scc_tour else None,
+                             merge_cells=merge_cells)
     scc_chosen = i < 0
-    before = alloc.split.objective
-    alloc = refine(problem, alloc)
+    before = allocs[i].split.objective
+    alloc = refine(problem, allocs[i])
     report = morse_report(problem, scc, model=model) if scc_chosen else reports[i]
     info: dict[str, Any] = {
         "n_tours": len(pool[:max_allocations]),
@@ -426,11 +470,15 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         "vrp_gain_m": float(before - alloc.split.objective),
         **cands.stats,
     }
-    won = (_baseline_candidate(problem, rng0, path_objective(problem, alloc.split.robots))
-           if include_scc_tour and include_baselines else None)
-    if won is None:
-        return RoutingResult(alloc.split.robots, alloc.split.connection_length, info=info)
-    name, res, priced = won
-    info.update(chosen_baseline=name, chosen_scc_tour=False, objective_m=priced[name],
-                hcmr_objective_m=float(alloc.split.objective), baseline_objectives_m=priced)
-    return RoutingResult(res.robots, res.connection_length, info=info)
+    baselines = _baseline_plans(problem, rng0) if include_scc_tour and include_baselines else {}
+    name = _best_baseline(baselines, path_objective(problem, alloc.split.robots))
+    alternatives = _alternatives(problem, info, i, name, allocs, alloc, baselines)
+    if name is None:
+        return RoutingResult(alloc.split.robots, alloc.split.connection_length, info=info,
+                             alternatives=alternatives)
+    res, value = baselines[name]
+    info.update(chosen_baseline=name, chosen_scc_tour=False, objective_m=value,
+                hcmr_objective_m=float(alloc.split.objective),
+                baseline_objectives_m={k: v for k, (_, v) in baselines.items()})
+    return RoutingResult(res.robots, res.connection_length, info=info,
+                         alternatives=alternatives)
