@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+import numba
 import numpy as np
 import shapely
-from scipy.spatial import cKDTree
 from shapely.geometry.base import BaseGeometry
 
 from doublecover.scenario import RobotParams
@@ -149,7 +149,7 @@ class _Search:
 
         Shifts are searched in growing windows (most waits are short), and in
         each window only the other robots' samples within the safety distance
-        of the box around ``y``'s stretch are compared, with a k-d tree.
+        of the box around ``y``'s stretch are compared (:func:`_bad_shifts`).
         """
         dt = self.s.dt
         line = self.lines[y]
@@ -166,19 +166,11 @@ class _Search:
             else len(rows) == 0 or rows[0] != 0
         lo_box = py[rows].min(axis=0) - self.d if len(rows) else py[0]
         hi_box = py[rows].max(axis=0) + self.d if len(rows) else py[0]
-        tree_y = cKDTree(py[rows]) if len(rows) else None
+        pts_y = np.ascontiguousarray(py[rows]) if len(rows) else None
         if not wait_free:
             # Standing at the wait point: no wait lasts until another robot comes by.
             n_k = min(n_k, self._standing_limit(others, t_s, py[0], n_k))
-        k0, width = 1, SHIFT_WINDOW
-        while k0 <= n_k:
-            k1 = min(n_k, k0 + width - 1)
-            bad = self._window_bad(others, t_s, n_rows, rows, tree_y, k0, k1, (lo_box, hi_box))
-            ok = np.flatnonzero(~bad)
-            if len(ok):
-                return k0 + int(ok[0])
-            k0, width = k1 + 1, 2 * width
-        return None
+        return self.first_clear(others, t_s, n_rows, rows, pts_y, 1, n_k, (lo_box, hi_box))
 
     def _standing_limit(self, others: list[int], t_s: float, p0: np.ndarray, n_k: int) -> int:
         """Longest wait [steps] at ``p0`` from ``t_s`` before another robot comes too close."""
@@ -195,28 +187,49 @@ class _Search:
                 limit = min(limit, int(m[first[0]]) - 1)
         return limit
 
-    def _window_bad(self, others: list[int], t_s: float, n_rows: int, rows: np.ndarray,
-                    tree_y: cKDTree | None, k0: int, k1: int,
-                    box: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """Which shifts k0..k1 (steps) bring robot ``y``'s stretch too close to ``others``."""
-        bad = np.zeros(k1 - k0 + 1, dtype=bool)
-        if tree_y is None:
-            return bad
-        # Columns m: another robot at t_s + m dt; row r meets column m after a shift m - r.
-        m = np.arange(k0, n_rows + k1)
-        cols = t_s + self.s.dt * m
-        for o in others:
-            lo = self.lines[o]
-            po = lo.at(cols)
-            inside = ~self.exempt.mask(lo, cols, po) & np.all((po >= box[0]) & (po <= box[1]),
-                                                              axis=1)
-            cand = np.flatnonzero(inside)
-            if len(cand):
-                near = tree_y.sparse_distance_matrix(cKDTree(po[cand]), self.d - 1e-12,
-                                                     output_type="ndarray")
-                k = m[cand[near["j"]]] - rows[near["i"]]
-                bad[k[(k >= k0) & (k <= k1)] - k0] = True
-        return bad
+    def first_clear(self, others: list[int], t_s: float, n_rows: int, rows: np.ndarray,
+                    pts_y: np.ndarray | None, lo: int, hi: int,
+                    box: tuple[np.ndarray, np.ndarray]) -> int | None:
+        """The smallest shift k in ``[lo, hi]`` (steps) that keeps robot ``y``'s stretch
+        clear of ``others``, or None.
+
+        ``pts_y`` are ``y``'s samples at ``rows`` (None: nothing to check, ``lo``
+        is clear).  Row r meets another robot's sample at ``t_s + (r + k) dt``
+        after a shift of k steps.  Shifts are searched in windows of growing
+        width (most waits are short); in each, the others' samples are taken
+        once, those outside the ``box`` around the stretch or exempt are
+        skipped, and :func:`_first_clear_shift` finds, robot by robot, the
+        first shift clear of that robot, until one is clear of all.
+        """
+        if lo > hi:
+            return None
+        if pts_y is None:
+            return lo
+        k0, width = lo, SHIFT_WINDOW
+        while k0 <= hi:
+            k1 = min(hi, k0 + width - 1)
+            cols = t_s + self.s.dt * np.arange(k0, n_rows + k1)
+            samples = []
+            for o in others:
+                po = self.lines[o].at(cols)
+                valid = ~self.exempt.mask(self.lines[o], cols, po) & np.all(
+                    (po >= box[0]) & (po <= box[1]), axis=1)
+                if valid.any():
+                    samples.append((np.ascontiguousarray(po), valid))
+            k, settled = k0, False
+            while not settled and k <= k1:
+                settled = True
+                for po, valid in samples:
+                    first = _first_clear_shift(pts_y, rows, po, valid, k, k0, k1,
+                                               self.d - 1e-12)
+                    if first != k:
+                        k, settled = first, False
+                        if k > k1:
+                            break
+            if k <= k1:
+                return k
+            k0, width = k1 + 1, 2 * width
+        return None
 
     def best_fix(self, y: int, others: list[int], c: Conflict) -> _Fix | None:
         best: _Fix | None = None
@@ -309,9 +322,40 @@ class _Search:
         return timed_conflicts(tuple(self.paths), self.robot, distance=self.d, dt=self.s.dt)
 
 
+@numba.njit(cache=True)
+def _first_clear_shift(pts_y: np.ndarray, rows: np.ndarray, po: np.ndarray, valid: np.ndarray,
+                       k_from: int, k0: int, k1: int, d: float) -> int:  # pragma: no cover
+    """The first shift k in ``k_from..k1`` at which no row ``rows[i]`` (at ``pts_y[i]``)
+    comes within ``d`` (inclusive) of the other robot's sample ``po[rows[i] + k - k0]``
+    where that sample is ``valid``; ``k1 + 1`` when there is none.  A shift is
+    dropped at its first close pair, and the next shift is tried from the row
+    that blocked this one (a team-mate close at one shift is mostly close at
+    the next), so a long stretch beside a team-mate costs a few rows per
+    blocked shift."""
+    n = len(rows)
+    start = 0
+    for k in range(k_from, k1 + 1):
+        clear = True
+        for step in range(n):
+            i = start + step
+            if i >= n:
+                i -= n
+            j = rows[i] + k - k0
+            if valid[j]:
+                dx = pts_y[i, 0] - po[j, 0]
+                dy = pts_y[i, 1] - po[j, 1]
+                if math.sqrt(dx * dx + dy * dy) <= d:
+                    clear = False
+                    start = i
+                    break
+        if clear:
+            return k
+    return k1 + 1
+
+
 class _Shifts:
-    """Which shifts of one robot's stretch ``[t_s, t_end]`` are clear of ``others``,
-    computed window by window as the pull-over search asks for them."""
+    """Clear shifts of one robot's stretch ``[t_s, t_end]`` past ``others``, searched
+    as the pull-over search asks for them (answers kept per lower bound)."""
 
     def __init__(self, search: _Search, y: int, others: list[int], t_s: float,
                  t_end: float) -> None:
@@ -322,26 +366,22 @@ class _Shifts:
         py = line.at(t_s + dt * np.arange(self.n_rows))
         self.rows = np.flatnonzero(~search.exempt.mask(line, t_s + dt * np.arange(self.n_rows),
                                                        py))
-        self.tree = cKDTree(py[self.rows]) if len(self.rows) else None
+        self.pts = np.ascontiguousarray(py[self.rows]) if len(self.rows) else None
         d = search.d
         self.box = ((py[self.rows].min(axis=0) - d, py[self.rows].max(axis=0) + d)
                     if len(self.rows) else (py[0], py[0]))
-        self.bad = np.zeros(0, dtype=bool)  # shifts 0 .. len - 1 known
+        self.known: dict[int, tuple[int, int | None]] = {}  # lo -> (hi searched, answer)
 
     def first_free(self, lo: int, hi: int) -> int | None:
         """The smallest clear shift in ``[lo, hi]`` [steps], or None."""
-        k = lo
-        while k <= hi:
-            if k >= len(self.bad):
-                k1 = max(len(self.bad) + SHIFT_WINDOW, 2 * len(self.bad))
-                more = self.search._window_bad(self.others, self.t_s, self.n_rows, self.rows,
-                                               self.tree, len(self.bad), k1 - 1, self.box)
-                self.bad = np.concatenate([self.bad, more])
-            free = np.flatnonzero(~self.bad[k:min(hi + 1, len(self.bad))])
-            if len(free):
-                return k + int(free[0])
-            k = len(self.bad)
-        return None
+        searched, k = self.known.get(lo, (lo - 1, None))
+        if k is not None:
+            return k if k <= hi else None
+        if searched < hi:
+            k = self.search.first_clear(self.others, self.t_s, self.n_rows, self.rows,
+                                        self.pts, searched + 1, hi, self.box)
+            self.known[lo] = (hi, k)
+        return k
 
 
 def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
