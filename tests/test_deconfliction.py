@@ -154,10 +154,11 @@ def _objective(robots: tuple[RobotPath, ...], sc: Scenario) -> float:
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(crack_networks(), st.integers(2, 3))
-def test_deconfliction_keeps_the_cheapest_candidate_after_its_waits(cracks: CrackNetwork,
+def test_deconfliction_keeps_the_quickest_candidate_after_its_waits(cracks: CrackNetwork,
                                                                     n: int) -> None:
-    """The pipeline schedules HCMR's plan and its alternatives and keeps the cheapest
-    after deconfliction: never dearer than deconflicting the planner's own plan, the
+    """The pipeline schedules HCMR's plan and its alternatives and keeps the quickest
+    after deconfliction among those no dearer than the planner's own plan after its
+    waits: never slower nor dearer than deconflicting the planner's own plan, the
     report's figures are the plans', and the kept plan holds every invariant."""
     sc = Scenario(workspace=WORKSPACE, cracks=cracks, team=TeamParams(n_robots=n))
     off = plan(sc, planner="hcmr")
@@ -167,6 +168,8 @@ def test_deconfliction_keeps_the_cheapest_candidate_after_its_waits(cracks: Crac
     own, _ = deconflict(off.robots, sc.robot, space=sc.centre_space)
     assert rep["objective_m"] == pytest.approx(_objective(on.robots, sc), rel=1e-12)
     assert rep["objective_m"] <= _objective(own, sc) * (1 + 1e-9)
+    assert rep["planner_objective_after_m"] == pytest.approx(_objective(own, sc), rel=1e-12)
+    assert makespan(on.robots, sc.robot) <= makespan(own, sc.robot) + 1e-9
     assert rep["planner_objective_m"] == pytest.approx(_objective(off.robots, sc), rel=1e-12)
     assert rep["planner_makespan_s"] == pytest.approx(makespan(off.robots, sc.robot), rel=1e-12)
     assert 1 <= rep["plans_scheduled"] <= DECONFLICT_CANDIDATES

@@ -209,51 +209,55 @@ DECONFLICT_CANDIDATES = 6
 def _deconflict_best(result: RoutingResult, scenario: Scenario,
                      schedule: ScheduleSettings | None
                      ) -> tuple[RoutingResult, tuple[RobotPath, ...], dict[str, Any]]:
-    """The planner's plan, or one of its alternatives, deconflicted: whichever has the
-    least ``sum L + alpha max t_f`` after its waits and pull-overs.
+    """The planner's plan, or one of its alternatives, deconflicted: of those no dearer
+    in ``sum L + alpha max t_f`` than the planner's own plan after its waits, the one
+    with the least makespan after its waits.
 
     Waits on a balanced team cost makespan nearly one for one, and how many a
     plan needs depends on when its robots meet, which nominal cost does not
     see: a plan 0.5 % dearer may need no waiting at all.  The planner's own
-    plan is deconflicted first, then its alternatives in the order of their
-    nominal objective, up to :data:`DECONFLICT_CANDIDATES` plans; since
-    deconfliction never lowers the objective, the search stops at the first
-    alternative whose nominal objective is no better than the best found
-    after deconfliction (and skips one whose objective equals one tried:
-    the same split found twice).  Returns the chosen plan (as the planner's
-    result), its deconflicted paths and the report for ``info``, with the
-    planner's own plan's nominal makespan and objective to measure the
-    growth against.
+    plan is deconflicted first; its objective after, J, bounds the rest.  The
+    alternatives follow in the order of their nominal objective, up to
+    :data:`DECONFLICT_CANDIDATES` deconflicted plans in all: since
+    deconfliction lowers neither objective nor makespan, the search stops at
+    the first alternative whose nominal objective reaches J, and skips one
+    whose nominal makespan is no shorter than the best found after waits, or
+    whose objective equals one tried (the same split found twice).  Returns
+    the chosen plan (as the planner's result), its deconflicted paths and the
+    report for ``info``, with the planner's own plan's nominal makespan and
+    objective to measure the growth against.
     """
     robot, alpha = scenario.robot, scenario.team.alpha
+
+    def scheduled(res: RoutingResult) -> tuple[tuple[RobotPath, ...], DeconflictionReport]:
+        return deconflict_paths(_rotate_paths(res.robots, scenario.sweep_angle), robot,
+                                settings=schedule, space=scenario.centre_space)
+
     own = team_objective(result.robots, robot, alpha)
-    queue = sorted(result.alternatives, key=lambda a: a.objective)
-    best: tuple[float, RoutingResult, tuple[RobotPath, ...], DeconflictionReport] | None = None
-    tried = [own]  # objectives as ranked, to skip a split found twice
-    name = chosen = "planner"
-    candidate: RoutingResult | None = result
-    n_scheduled = 0
-    while candidate is not None and n_scheduled < DECONFLICT_CANDIDATES:
+    paths, rep = scheduled(result)
+    bound = team_objective(paths, robot, alpha)
+    best = (rep.makespan_after_s, bound, "planner", result, paths, rep)
+    tried, n_scheduled = [own], 1  # objectives as ranked, to skip a split found twice
+    for alt in sorted(result.alternatives, key=lambda a: a.objective):
+        if alt.objective >= bound or n_scheduled >= DECONFLICT_CANDIDATES:
+            break
+        if any(abs(alt.objective - t) <= 1e-9 * abs(t) for t in tried):
+            continue
+        tried.append(alt.objective)
+        res = alt.build()
+        if makespan(res.robots, robot) >= best[0] - 1e-9:
+            continue
+        paths, rep = scheduled(res)
         n_scheduled += 1
-        paths, rep = deconflict_paths(_rotate_paths(candidate.robots, scenario.sweep_angle),
-                                      robot, settings=schedule, space=scenario.centre_space)
         value = team_objective(paths, robot, alpha)
-        if best is None or value < best[0] - 1e-9 * abs(best[0]):
-            best, chosen = (value, candidate, paths, rep), name
-        candidate = None
-        while queue and candidate is None:
-            alt = queue.pop(0)
-            if alt.objective >= best[0]:
-                queue = []
-            elif all(abs(alt.objective - t) > 1e-9 * abs(t) for t in tried):
-                tried.append(alt.objective)
-                candidate, name = alt.build(), alt.name
-    assert best is not None
-    _, chosen_result, paths, rep = best
+        if value <= bound * (1 + 1e-12) and rep.makespan_after_s < best[0] - 1e-9:
+            best = (rep.makespan_after_s, value, alt.name, res, paths, rep)
+    _, value, chosen, res, paths, rep = best
     report = {**rep.to_dict(), "plans_scheduled": n_scheduled, "chosen": chosen,
               "planner_makespan_s": makespan(result.robots, robot),
-              "planner_objective_m": own, "objective_m": best[0]}
-    return chosen_result, paths, report
+              "planner_objective_m": own, "objective_m": value,
+              "planner_objective_after_m": bound}
+    return res, paths, report
 
 
 def _objective(p: Plan) -> float:
