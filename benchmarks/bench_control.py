@@ -10,11 +10,18 @@ Usage::
 
     python benchmarks/bench_control.py [PLAN.json] [--solver qpoases] [--jit]
         [--out benchmarks/results/control-YYYY-MM-DD.md] [--sim-dir DIR]
+        [--prediction path|straight]
+
+``--prediction`` selects the avoidance's yield prediction
+(:class:`~doublecover.control.avoidance.AvoidanceSettings`); the report lists
+the avoidance events (contiguous runs of avoiding steps of one robot), longest
+first, with the nearest other robot at their start.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import os
 import platform
@@ -22,17 +29,31 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from doublecover.bench import machine_info
+from doublecover.control.avoidance import PREDICTIONS
 from doublecover.control.model import OmniRobotModel
 from doublecover.control.mpc import AlignMPC, FollowMPC, MPCSettings, band_line
-from doublecover.control.simulate import simulate_plan, write_simulation_outputs
+from doublecover.control.result import PHASES, SimulationResult
+from doublecover.control.simulate import (
+    SimulationSettings,
+    simulate_plan,
+    write_simulation_outputs,
+)
 from doublecover.trajectory import Plan
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+
+#: Avoidance events listed in the report (the longest ones).
+EVENTS_LISTED = 15
+#: Avoiding runs of one robot less than this apart are one event (a yield chatters) [s].
+EVENT_GAP = 0.5
+#: An avoidance event whose robot moved farther than this was (partly) a detour [m].
+DETOUR_MOVE = 0.01
 
 
 def machine() -> dict[str, str]:
@@ -85,6 +106,56 @@ def micro(settings: MPCSettings, n: int = 3000) -> dict[str, float]:
     return out
 
 
+def avoidance_events(res: SimulationResult) -> list[dict[str, Any]]:
+    """Every run of avoiding steps of one robot (gaps below ``EVENT_GAP`` bridged), longest first.
+
+    Each event: robot, start time, span and avoiding time (duration) [s], the
+    robot's position at the start and how far it moved in its avoiding steps [m],
+    and the nearest other robot at the start (index, distance [m], phase).
+    """
+    events = []
+    gap = int(round(EVENT_GAP / res.dt))
+    for i, tr in enumerate(res.robots):
+        av = np.concatenate([[False], tr.avoiding, [False]]).astype(int)
+        runs: list[list[int]] = []
+        for k0, k1 in zip(np.flatnonzero(np.diff(av) == 1), np.flatnonzero(np.diff(av) == -1),
+                          strict=True):
+            if runs and k0 - runs[-1][1] <= gap:
+                runs[-1][1] = int(k1)
+            else:
+                runs.append([int(k0), int(k1)])
+        step = np.diff(tr.pose[:, :2], axis=0)
+        for k0, k1 in runs:
+            p = tr.pose[k0, :2]
+            others = [(float(np.hypot(*(o.pose[min(k0, len(o.pose) - 1), :2] - p))), j)
+                      for j, o in enumerate(res.robots) if j != i]
+            dist, j = min(others) if others else (float("nan"), -1)
+            other = res.robots[j] if j >= 0 else None
+            phase = (PHASES[other.phase[k0]] if other is not None and k0 < len(other.phase)
+                     else "done")
+            events.append({"robot": i, "start": k0 * res.dt, "span": (k1 - k0) * res.dt,
+                           "duration": float(tr.avoiding[k0:k1].sum()) * res.dt,
+                           "x": float(p[0]), "y": float(p[1]),
+                           "moved": float(np.sum(np.hypot(*step[k0:k1][tr.avoiding[k0:k1]].T))),
+                           "other": j, "distance": dist, "other_phase": phase})
+    return sorted(events, key=lambda e: -e["duration"])
+
+
+def events_table(events: list[dict[str, Any]]) -> list[str]:
+    """The report's lines of the longest avoidance events."""
+    if not events:
+        return ["No avoidance events."]
+    lines = [f"{len(events)} avoidance events, the longest {min(len(events), EVENTS_LISTED)}:",
+             "", "| robot | start [s] | span [s] | avoiding [s] | at (x, y) [m] | moved [m] "
+             "| kind | nearest robot | its distance [m] | its phase |", "|---" * 10 + "|"]
+    for e in events[:EVENTS_LISTED]:
+        kind = "detour" if e["moved"] > DETOUR_MOVE else "yield/hold"
+        lines.append(f"| {e['robot']} | {e['start']:.2f} | {e['span']:.2f} | {e['duration']:.2f} | "
+                     f"({e['x']:.3f}, {e['y']:.3f}) | {e['moved']:.3f} | {kind} | {e['other']} | "
+                     f"{e['distance']:.3f} | {e['other_phase']} |")
+    return lines
+
+
 def load_plan(path: str | None) -> tuple[Plan, str]:
     """The plan to simulate and its label: ``path``, or the hand-made three-robot plan."""
     if path:
@@ -104,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--sim-dir", type=Path, default=None,
                     help="also write sim_metrics.json / simulation.png / .gif here")
+    ap.add_argument("--prediction", choices=PREDICTIONS, default=PREDICTIONS[0],
+                    help="the avoidance's yield prediction (default: %(default)s)")
     args = ap.parse_args(argv)
 
     settings = MPCSettings(solver=args.solver, jit=args.jit, dt=args.dt, horizon=args.horizon)
@@ -112,7 +185,11 @@ def main(argv: list[str] | None = None) -> int:
     mic = micro(settings)
     plan, label = load_plan(args.plan)
     cpu0 = time.process_time()
-    res = simulate_plan(plan, dt=args.dt, horizon=args.horizon, settings=settings)
+    sim = SimulationSettings()
+    sim = dataclasses.replace(sim, avoidance=dataclasses.replace(sim.avoidance,
+                                                                 prediction=args.prediction))
+    res = simulate_plan(plan, dt=args.dt, horizon=args.horizon, settings=settings,
+                        simulation=sim)
     cpu = time.process_time() - cpu0
     m = res.metrics()
     if args.sim_dir:
@@ -138,7 +215,8 @@ def main(argv: list[str] | None = None) -> int:
         "## Machine", "",
         *[f"- {k}: {v}" for k, v in info.items()], "",
         f"## Settings\n\nsolver `{args.solver}`, jit {args.jit}, dt = {args.dt} s, "
-        f"H = {args.horizon}, epsilon = {settings.epsilon} m, delta = {settings.delta}", "",
+        f"H = {args.horizon}, epsilon = {settings.epsilon} m, delta = {settings.delta}, "
+        f"yield prediction `{args.prediction}`", "",
         "## Isolated MPC steps (QP assembly + solve, warm-started)", "",
         "| problem | mean [ms] | p95 [ms] | steps/s |", "|---|---|---|---|",
         f"| ALIGNMPC | {1e3 * mic['align_mean_s']:.3f} | {1e3 * mic['align_p95_s']:.3f} | "
@@ -167,6 +245,7 @@ def main(argv: list[str] | None = None) -> int:
         f"min separation {m['min_separation_m']} m (safety {m['safety_distance_m']:.3f} m)",
         f"- target >= 10x real time per robot: "
         f"{'met' if all(r[5] >= 10 for r in rows) else 'NOT met'}",
+        "", "## Avoidance events", "", *events_table(avoidance_events(res)),
         "", f"Benchmark wall time {time.perf_counter() - t0:.1f} s.", "",
     ]
     out.write_text("\n".join(lines), encoding="utf-8")

@@ -25,6 +25,9 @@ from doublecover.control.model import OmniRobotModel
 from doublecover.control.result import DONE, FOLLOW
 from doublecover.errors import InvalidScenarioError
 
+#: The yield predictions of :class:`AvoidanceSettings`: along the reference path, straight line.
+PREDICTIONS = ("path", "straight")
+
 
 @dataclass(frozen=True)
 class AvoidanceSettings:
@@ -37,9 +40,19 @@ class AvoidanceSettings:
         :func:`default_safety_distance` of the robot model.
     footprint_margin : float
         Clearance added to two footprints in the default safety distance [m].
+    prediction : {"path", "straight"}
+        How a higher-priority robot's motion is predicted for yielding:
+        ``"path"`` along its own remaining reference path at nominal speed,
+        standing still where its schedule waits (every robot's plan is known
+        to the team), falling back to ``"straight"`` for a robot that is
+        detouring or off its path; ``"straight"`` extrapolates its proposed
+        velocity in a straight line.
+    path_tolerance : float
+        A robot farther than this from its reference path is off it: its
+        motion is predicted in a straight line [m].
     yield_lookahead : float
-        How far ahead a higher-priority robot's straight-line motion is
-        predicted for yielding [s].
+        How far ahead a higher-priority robot's motion is predicted for
+        yielding [s].
     yield_samples : int
         Points of that prediction (including the present).
     yield_margin : float
@@ -63,6 +76,8 @@ class AvoidanceSettings:
 
     safety_distance: float | None = None
     footprint_margin: float = 0.02
+    prediction: str = "path"
+    path_tolerance: float = 0.05
     yield_lookahead: float = 4.0
     yield_samples: int = 21
     yield_margin: float = 0.02
@@ -76,7 +91,11 @@ class AvoidanceSettings:
                 math.isfinite(self.safety_distance) and self.safety_distance > 0):
             raise InvalidScenarioError(
                 f"safety distance must be a positive number of metres, got {self.safety_distance}")
-        for name in ("footprint_margin", "yield_lookahead", "yield_margin", "detour_time",
+        if self.prediction not in PREDICTIONS:
+            raise InvalidScenarioError(
+                f"AvoidanceSettings.prediction must be one of {', '.join(PREDICTIONS)}, "
+                f"got {self.prediction!r}")
+        for name in ("footprint_margin", "path_tolerance", "yield_lookahead", "yield_margin", "detour_time",
                      "detour_sideways", "detour_away", "detour_min_share"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
