@@ -118,12 +118,12 @@ def avoidance_events(res: SimulationResult) -> list[dict[str, Any]]:
     for i, tr in enumerate(res.robots):
         av = np.concatenate([[False], tr.avoiding, [False]]).astype(int)
         runs: list[list[int]] = []
-        for k0, k1 in zip(np.flatnonzero(np.diff(av) == 1), np.flatnonzero(np.diff(av) == -1),
-                          strict=True):
-            if runs and k0 - runs[-1][1] <= gap:
-                runs[-1][1] = int(k1)
+        for a, b in zip(np.flatnonzero(np.diff(av) == 1).tolist(),
+                        np.flatnonzero(np.diff(av) == -1).tolist(), strict=True):
+            if runs and a - runs[-1][1] <= gap:
+                runs[-1][1] = b
             else:
-                runs.append([int(k0), int(k1)])
+                runs.append([a, b])
         step = np.diff(tr.pose[:, :2], axis=0)
         for k0, k1 in runs:
             p = tr.pose[k0, :2]
@@ -165,7 +165,8 @@ def load_plan(path: str | None) -> tuple[Plan, str]:
     return example_plan("team"), "built-in example_plan('team') (3 robots: straight, Y branch, arc)"
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The command line (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("plan", nargs="?", help="plan.json (default: built-in 3-robot plan)")
     ap.add_argument("--solver", default="qpoases")
@@ -177,7 +178,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="also write sim_metrics.json / simulation.png / .gif here")
     ap.add_argument("--prediction", choices=PREDICTIONS, default=PREDICTIONS[0],
                     help="the avoidance's yield prediction (default: %(default)s)")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
 
     settings = MPCSettings(solver=args.solver, jit=args.jit, dt=args.dt, horizon=args.horizon)
     info = machine()

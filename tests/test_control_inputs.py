@@ -126,12 +126,22 @@ def test_library_raises_the_package_error(kwargs: dict[str, float]) -> None:
     (TrackerSettings, {"lookahead": 0.0}), (TrackerSettings, {"stop_gain": math.nan}),
     (AgentSettings, {"align_timeout": -1.0}), (AgentSettings, {"follow_failure_limit": 0}),
     (AvoidanceSettings, {"yield_samples": 1}), (AvoidanceSettings, {"yield_margin": -0.1}),
+    (AvoidanceSettings, {"prediction": "curved"}), (AvoidanceSettings, {"prediction": None}),
+    (AvoidanceSettings, {"path_tolerance": -0.01}),
     (SimulationSettings, {"crack_sample_spacing": 0.0}),
     (OmniRobotModel, {"wheel_radius": 0.0}),
 ])
 def test_settings_validate_their_fields(cls: Any, kwargs: dict[str, Any]) -> None:
     with pytest.raises(InvalidScenarioError):
         cls(**kwargs)
+
+
+def test_bad_yield_prediction_names_the_choices() -> None:
+    with pytest.raises(InvalidScenarioError, match="prediction must be one of path, straight"):
+        AvoidanceSettings(prediction="Path")
+    with pytest.raises(InvalidScenarioError, match="prediction"):
+        simulate_plan(example_plan("crossing"), simulation=SimulationSettings(
+            avoidance=AvoidanceSettings(prediction="spline")))
 
 
 def test_model_defaults_are_the_scenario_robot() -> None:

@@ -5,6 +5,7 @@
 * :mod:`~doublecover.control.mpc`: ALIGNMPC and FOLLOWMPC (CasADi, RTI QPs);
 * :mod:`~doublecover.control.agent`: one robot's tasks, tracker and MPC state;
 * :mod:`~doublecover.control.avoidance`: priority-based collision avoidance;
+* :mod:`~doublecover.control.prediction`: where a robot will be along its plan;
 * :mod:`~doublecover.control.recorder`: the simulator's per-step record;
 * :mod:`~doublecover.control.result`: traces, failures and metrics of a run;
 * :mod:`~doublecover.control.simulate`: all robots of a plan in closed loop.

@@ -12,7 +12,9 @@ Per robot, the plan's segments become tasks (paper Algorithm 3):
   end time (a robot that is late already goes straight on).
 
 :meth:`Agent.progress` maps the control state back to the plan's nominal
-time, for the simulator's progress gates (:mod:`doublecover.schedule.gates`).
+time, for the simulator's progress gates (:mod:`doublecover.schedule.gates`);
+:meth:`Agent.predicted_positions` uses it to tell the team where the robot
+will be along its own reference path (the avoidance's yield prediction).
 
 :meth:`Agent.propose` computes the controller's twist for the next step
 without moving the robot; the simulator's avoidance may change it, then
@@ -29,6 +31,7 @@ import numpy as np
 from doublecover.control.cluster import EdgeCluster, Polyline, cluster_edges, entry_pose
 from doublecover.control.model import OmniRobotModel
 from doublecover.control.mpc import AlignMPC, FollowMPC, MPCSettings, MPCStepResult, band_line
+from doublecover.control.prediction import ReferenceTimeline
 from doublecover.control.result import ALIGN, DONE, FOLLOW, TRACK, WAIT, SolveFailure
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import RobotParams
@@ -233,6 +236,7 @@ class Agent:
         clusters = cluster_edges(RobotPath(segments))
         self.n_components = len(clusters)
         self.tasks = _tasks(segments, clusters, robot)
+        self.timeline = ReferenceTimeline.from_segments(segments, robot)
         start = segments[0].xy[0] if segments else np.zeros(2)
         self.pose = np.array([start[0], start[1], start_theta], dtype=float)
         self.align = AlignMPC(model, settings) if clusters else None
@@ -294,6 +298,37 @@ class Agent:
             tau += min(max(self.sigma_body, 0.0), self.cluster.body.length) / self.v_s
         self.nominal = max(self.nominal, tau)
         return self.nominal
+
+    def predicted_positions(self, t: float, times: np.ndarray, *,
+                            off_path: float) -> np.ndarray | None:
+        """Where the robot will be at time ``t + times`` along its reference path [m].
+
+        From its progress at time ``t`` (the pose it has now), at nominal
+        speed, standing still through its waits.
+
+        Parameters
+        ----------
+        t : float
+            Time of the current pose [s].
+        times : (M,) float array
+            Prediction times after ``t`` [s].
+        off_path : float
+            Largest distance from the reference path at which the robot
+            counts as on it [m].
+
+        Returns
+        -------
+        (M, 2) float array, or None
+            None when the robot is done or off its path (farther than
+            ``off_path`` from its reference position): then only its
+            velocity tells where it goes.
+        """
+        if self.phase == DONE or self.timeline is None:
+            return None
+        tau = self.progress()
+        if float(np.hypot(*(self.pose[:2] - self.timeline.position(tau)))) > off_path:
+            return None
+        return self.timeline.predict(tau, t, times)
 
     def _start_align(self, cluster: EdgeCluster, sigma: float) -> None:
         self.cluster = cluster

@@ -7,7 +7,8 @@ from every other robot's already decided (or current) position, so the
 distance can never fall below it.  A lower-priority robot also *yields*
 (waits) when its next position comes within the safety distance of a
 higher-priority robot's positions predicted over the next
-``yield_lookahead`` seconds, and *detours* (steps sideways, nozzle off; a
+``yield_lookahead`` seconds (along that robot's own reference path, or in a
+straight line, :attr:`AvoidanceSettings.prediction`), and *detours* (steps sideways, nozzle off; a
 broken filling pass is re-aligned and resumed where it stopped) when it
 blocks a higher-priority robot.  Time spent yielding or detouring is
 avoidance time.
@@ -95,8 +96,8 @@ class AvoidanceSettings:
             raise InvalidScenarioError(
                 f"AvoidanceSettings.prediction must be one of {', '.join(PREDICTIONS)}, "
                 f"got {self.prediction!r}")
-        for name in ("footprint_margin", "path_tolerance", "yield_lookahead", "yield_margin", "detour_time",
-                     "detour_sideways", "detour_away", "detour_min_share"):
+        for name in ("footprint_margin", "path_tolerance", "yield_lookahead", "yield_margin",
+                     "detour_time", "detour_sideways", "detour_away", "detour_min_share"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise InvalidScenarioError(
@@ -170,7 +171,7 @@ class PriorityAvoidance:
         self.detour_speed = detour_speed
         self.bounds = bounds
         self.safety_distance = settings.resolved_safety_distance(model)
-        self._yield_times = settings.yield_times()
+        self.yield_times = settings.yield_times()
         self.detour_from: list[int | None] = [None] * n_robots
         self.detour_steps = [0] * n_robots
 
@@ -179,7 +180,8 @@ class PriorityAvoidance:
         return self.detour_from[i] is not None
 
     def resolve(self, poses: Sequence[np.ndarray], twists: Sequence[np.ndarray],
-                phases: Sequence[int]) -> list[Move]:
+                phases: Sequence[int],
+                predicted: Sequence[np.ndarray | None] | None = None) -> list[Move]:
         """Decide every robot's twist for this step, in priority order.
 
         Parameters
@@ -191,6 +193,12 @@ class PriorityAvoidance:
         phases : sequence of int
             Phase codes (finished robots rank last; following robots stop
             rather than turn while yielding).
+        predicted : sequence of (yield_samples, 2) float arrays or None, optional
+            Each robot's positions ``yield_times`` after the end of this step
+            along its reference path, for the yield decision only (it is
+            anchored at the robot's decided position).  A robot without one
+            (None), or detouring, is predicted in a straight line along its
+            proposed velocity, as are all robots without ``predicted``.
 
         Returns
         -------
@@ -207,7 +215,7 @@ class PriorityAvoidance:
         for i in order:
             pose = poses[i]
             u, avoiding = self._detour_or_yield(i, pose, twists[i], phases, order[:rank[i]],
-                                                nxt, vel)
+                                                nxt, vel, predicted)
             p_new = pose[:2] + self.dt * u[:2]
             for j in range(n):
                 if j == i:
@@ -225,9 +233,18 @@ class PriorityAvoidance:
         self._start_detours(blocked_by, rank)
         return [m for m in moves if m is not None]
 
+    def _prediction(self, j: int, nxt: list[np.ndarray], vel: list[np.ndarray],
+                    predicted: Sequence[np.ndarray | None] | None) -> np.ndarray:
+        """Robot ``j``'s predicted positions at ``yield_times`` from its decided one, (M, 2)."""
+        path = None if predicted is None or self.detouring(j) else predicted[j]
+        if path is None:
+            return nxt[j] + np.outer(self.yield_times, vel[j])
+        return nxt[j] + (path - path[0])
+
     def _detour_or_yield(self, i: int, pose: np.ndarray, u: np.ndarray, phases: Sequence[int],
-                         ahead: list[int], nxt: list[np.ndarray],
-                         vel: list[np.ndarray]) -> tuple[np.ndarray, bool]:
+                         ahead: list[int], nxt: list[np.ndarray], vel: list[np.ndarray],
+                         predicted: Sequence[np.ndarray | None] | None
+                         ) -> tuple[np.ndarray, bool]:
         """Robot ``i``'s twist after detouring or yielding to the robots ``ahead`` of it."""
         src = self.detour_from[i]
         if src is not None:
@@ -241,7 +258,7 @@ class PriorityAvoidance:
         for j in ahead:
             if phases[j] == DONE:
                 continue
-            pred = nxt[j] + np.outer(self._yield_times, vel[j])
+            pred = self._prediction(j, nxt, vel, predicted)
             dmin_new = float(np.min(np.linalg.norm(pred - p_new, axis=1)))
             dmin_old = float(np.min(np.linalg.norm(pred - pose[:2], axis=1)))
             if dmin_new < limit and dmin_new < dmin_old:

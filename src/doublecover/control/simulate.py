@@ -231,11 +231,29 @@ def _step(agents: list[Agent], avoidance: PriorityAvoidance, recorder: Simulatio
         if avoidance.detouring(i):
             a.abort_follow()
     moves = avoidance.resolve([a.pose for a in agents], [p.u for p in proposals],
-                              [a.phase for a in agents])
+                              [a.phase for a in agents],
+                              _predictions(agents, avoidance, holding, t, dt))
     for a, p, m, h in zip(agents, proposals, moves, holding, strict=True):
         recorder.record_step(a.index, _apply(a, p, m, dt, h))
         a.avoided = m.avoiding
     recorder.record_separation(min_separation([a.pose for a in agents]))
+
+
+def _predictions(agents: list[Agent], avoidance: PriorityAvoidance, holding: list[bool],
+                 t: float, dt: float) -> list[np.ndarray | None] | None:
+    """Every robot's positions along its reference path after this step, for yielding.
+
+    None with the straight-line prediction.  A robot a progress gate holds
+    gets none (its proposal is zero: the straight line has it stand still);
+    one at a wait stands until the wait's end, then drives on.
+    """
+    s = avoidance.settings
+    if s.prediction != "path":
+        return None
+    times = dt + avoidance.yield_times
+    return [None if h and a.phase != WAIT
+            else a.predicted_positions(t, times, off_path=s.path_tolerance)
+            for a, h in zip(agents, holding, strict=True)]
 
 
 def _apply(agent: Agent, proposal: Proposal, move: Move, dt: float,
