@@ -215,8 +215,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         f"# Control benchmark ({date})", "",
         "Nozzle MPC (ALIGNMPC / FOLLOWMPC as real-time-iteration QPs) and closed-loop "
-        "simulation, `python benchmarks/bench_control.py" + (f" {args.plan}" if args.plan else "")
-        + "`.", "",
+        "simulation, `python benchmarks/bench_control.py"
+        + (f" {args.plan}" if args.plan else "") + f" --prediction {args.prediction}`.", "",
         "## Machine", "",
         *[f"- {k}: {v}" for k, v in info.items()], "",
         f"## Settings\n\nsolver `{args.solver}`, jit {args.jit}, dt = {args.dt} s, "
