@@ -227,6 +227,25 @@ def test_waiting_robot_is_predicted_to_stand_still() -> None:
     assert later is not None and np.allclose(later[0], stop + (0.0, 2.0 * ROBOT.v_e))
 
 
+def test_following_robot_is_predicted_past_its_skeleton_end() -> None:
+    # The body leads the nozzle by D: it drives on beyond the skeleton's end, then stands.
+    plan = example_plan("straight")
+    agent = _agent(plan.robots[0].segments)
+    t, dt = 0.0, 0.01
+    while agent.phase != FOLLOW:
+        agent.apply(agent.propose(t).u, dt)
+        t += dt
+        assert t < 30.0
+    agent.propose(t)
+    times = np.array([0.0, 1.0, 60.0])
+    pred = agent.predicted_positions(t, times, off_path=0.05)
+    assert pred is not None
+    end = plan.robots[0].segments[1].xy[-1]  # the skeleton's end, the last piece along +x
+    assert np.hypot(*(pred[0] - agent.pose[:2])) < 0.05
+    assert np.isclose(pred[1, 0] - pred[0, 0], ROBOT.v_s)
+    assert np.allclose(pred[-1], end + (MODEL.D, 0.0))
+
+
 def test_robot_off_its_path_has_no_path_prediction() -> None:
     agent = _agent((Segment(Mode.EXPLORE, _corner(0.3, math.pi / 2)),))
     agent.pose[:2] += (0.0, 0.2)

@@ -304,7 +304,10 @@ class Agent:
         """Where the robot will be at time ``t + times`` along its reference path [m].
 
         From its progress at time ``t`` (the pose it has now), at nominal
-        speed, standing still through its waits.
+        speed, standing still through its waits.  A following robot goes on
+        along its component's skeleton and beyond its end, by up to the
+        nozzle offset ``D`` (the body leads the trailing nozzle to the end of
+        the crack), and stands there (it re-aligns before it goes anywhere).
 
         Parameters
         ----------
@@ -325,6 +328,13 @@ class Agent:
         """
         if self.phase == DONE or self.timeline is None:
             return None
+        if self.phase == FOLLOW and self.cluster is not None:
+            body = self.cluster.body
+            if float(np.hypot(*(self.pose[:2] - body.point(self.sigma_body)))) > off_path:
+                return None
+            ahead = self.sigma_body + self.v_s * np.asarray(times, dtype=float)
+            return body.point(np.minimum(ahead, max(body.length + self.model.D,
+                                                    self.sigma_body)))
         tau = self.progress()
         if float(np.hypot(*(self.pose[:2] - self.timeline.position(tau)))) > off_path:
             return None
