@@ -7,7 +7,8 @@ from every other robot's already decided (or current) position, so the
 distance can never fall below it.  A lower-priority robot also *yields*
 (waits) when its next position comes within the safety distance of a
 higher-priority robot's positions predicted over the next
-``yield_lookahead`` seconds, and *detours* (steps sideways, nozzle off; a
+``yield_lookahead`` seconds (along that robot's own reference path, or in a
+straight line, :attr:`AvoidanceSettings.prediction`), and *detours* (steps sideways, nozzle off; a
 broken filling pass is re-aligned and resumed where it stopped) when it
 blocks a higher-priority robot.  Time spent yielding or detouring is
 avoidance time.
@@ -25,6 +26,9 @@ from doublecover.control.model import OmniRobotModel
 from doublecover.control.result import DONE, FOLLOW
 from doublecover.errors import InvalidScenarioError
 
+#: The yield predictions of :class:`AvoidanceSettings`: along the reference path, straight line.
+PREDICTIONS = ("path", "straight")
+
 
 @dataclass(frozen=True)
 class AvoidanceSettings:
@@ -37,9 +41,19 @@ class AvoidanceSettings:
         :func:`default_safety_distance` of the robot model.
     footprint_margin : float
         Clearance added to two footprints in the default safety distance [m].
+    prediction : {"path", "straight"}
+        How a higher-priority robot's motion is predicted for yielding:
+        ``"path"`` along its own remaining reference path at nominal speed,
+        standing still where its schedule waits (every robot's plan is known
+        to the team), falling back to ``"straight"`` for a robot that is
+        detouring or off its path; ``"straight"`` extrapolates its proposed
+        velocity in a straight line.
+    path_tolerance : float
+        A robot farther than this from its reference path is off it: its
+        motion is predicted in a straight line [m].
     yield_lookahead : float
-        How far ahead a higher-priority robot's straight-line motion is
-        predicted for yielding [s].
+        How far ahead a higher-priority robot's motion is predicted for
+        yielding [s].
     yield_samples : int
         Points of that prediction (including the present).
     yield_margin : float
@@ -63,6 +77,8 @@ class AvoidanceSettings:
 
     safety_distance: float | None = None
     footprint_margin: float = 0.02
+    prediction: str = "path"
+    path_tolerance: float = 0.05
     yield_lookahead: float = 4.0
     yield_samples: int = 21
     yield_margin: float = 0.02
@@ -76,8 +92,12 @@ class AvoidanceSettings:
                 math.isfinite(self.safety_distance) and self.safety_distance > 0):
             raise InvalidScenarioError(
                 f"safety distance must be a positive number of metres, got {self.safety_distance}")
-        for name in ("footprint_margin", "yield_lookahead", "yield_margin", "detour_time",
-                     "detour_sideways", "detour_away", "detour_min_share"):
+        if self.prediction not in PREDICTIONS:
+            raise InvalidScenarioError(
+                f"AvoidanceSettings.prediction must be one of {', '.join(PREDICTIONS)}, "
+                f"got {self.prediction!r}")
+        for name in ("footprint_margin", "path_tolerance", "yield_lookahead", "yield_margin",
+                     "detour_time", "detour_sideways", "detour_away", "detour_min_share"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise InvalidScenarioError(
@@ -151,7 +171,7 @@ class PriorityAvoidance:
         self.detour_speed = detour_speed
         self.bounds = bounds
         self.safety_distance = settings.resolved_safety_distance(model)
-        self._yield_times = settings.yield_times()
+        self.yield_times = settings.yield_times()
         self.detour_from: list[int | None] = [None] * n_robots
         self.detour_steps = [0] * n_robots
 
@@ -160,7 +180,8 @@ class PriorityAvoidance:
         return self.detour_from[i] is not None
 
     def resolve(self, poses: Sequence[np.ndarray], twists: Sequence[np.ndarray],
-                phases: Sequence[int]) -> list[Move]:
+                phases: Sequence[int],
+                predicted: Sequence[np.ndarray | None] | None = None) -> list[Move]:
         """Decide every robot's twist for this step, in priority order.
 
         Parameters
@@ -172,6 +193,12 @@ class PriorityAvoidance:
         phases : sequence of int
             Phase codes (finished robots rank last; following robots stop
             rather than turn while yielding).
+        predicted : sequence of (yield_samples, 2) float arrays or None, optional
+            Each robot's positions ``yield_times`` after the end of this step
+            along its reference path, for the yield decision only (it is
+            anchored at the robot's decided position).  A robot without one
+            (None), or detouring, is predicted in a straight line along its
+            proposed velocity, as are all robots without ``predicted``.
 
         Returns
         -------
@@ -188,7 +215,7 @@ class PriorityAvoidance:
         for i in order:
             pose = poses[i]
             u, avoiding = self._detour_or_yield(i, pose, twists[i], phases, order[:rank[i]],
-                                                nxt, vel)
+                                                nxt, vel, predicted)
             p_new = pose[:2] + self.dt * u[:2]
             for j in range(n):
                 if j == i:
@@ -206,9 +233,18 @@ class PriorityAvoidance:
         self._start_detours(blocked_by, rank)
         return [m for m in moves if m is not None]
 
+    def _prediction(self, j: int, nxt: list[np.ndarray], vel: list[np.ndarray],
+                    predicted: Sequence[np.ndarray | None] | None) -> np.ndarray:
+        """Robot ``j``'s predicted positions at ``yield_times`` from its decided one, (M, 2)."""
+        path = None if predicted is None or self.detouring(j) else predicted[j]
+        if path is None:
+            return nxt[j] + np.outer(self.yield_times, vel[j])
+        return nxt[j] + (path - path[0])
+
     def _detour_or_yield(self, i: int, pose: np.ndarray, u: np.ndarray, phases: Sequence[int],
-                         ahead: list[int], nxt: list[np.ndarray],
-                         vel: list[np.ndarray]) -> tuple[np.ndarray, bool]:
+                         ahead: list[int], nxt: list[np.ndarray], vel: list[np.ndarray],
+                         predicted: Sequence[np.ndarray | None] | None
+                         ) -> tuple[np.ndarray, bool]:
         """Robot ``i``'s twist after detouring or yielding to the robots ``ahead`` of it."""
         src = self.detour_from[i]
         if src is not None:
@@ -222,7 +258,7 @@ class PriorityAvoidance:
         for j in ahead:
             if phases[j] == DONE:
                 continue
-            pred = nxt[j] + np.outer(self._yield_times, vel[j])
+            pred = self._prediction(j, nxt, vel, predicted)
             dmin_new = float(np.min(np.linalg.norm(pred - p_new, axis=1)))
             dmin_old = float(np.min(np.linalg.norm(pred - pose[:2], axis=1)))
             if dmin_new < limit and dmin_new < dmin_old:
