@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from shapely.geometry import LineString, Point
 
-from doublecover.graphs import euclidean_matching
+from doublecover.graphs import distance_matching, euclidean_matching, match_odd_vertices
 from doublecover.pipeline import plan, prepare
 from doublecover.scenario import CrackNetwork, Scenario, TeamParams
 from doublecover.trajectory import Mode
@@ -28,6 +29,57 @@ def test_neighbour_restricted_matching_equals_the_complete_one(seed: int) -> Non
     for m in (full, sparse):
         assert sorted(i for p in m for i in p) == list(range(len(pts)))  # perfect
     assert weight(pts, sparse) == pytest.approx(weight(pts, full), rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_matching_on_a_distance_matrix_equals_the_complete_one(seed: int) -> None:
+    """distance_matching (free-path distances around holes) beyond the exact size: the
+    neighbour-restricted sparse blossom is perfect and as light as networkx's on the
+    complete graph, and never pairs points that cannot reach each other."""
+    from shapely.geometry import box
+
+    from doublecover.freespace import FreeSpace
+
+    rng = np.random.default_rng(seed)
+    site = box(0, 0, 10, 10).difference(box(3, 0, 7, 7))  # a U: paths bend round the gap
+    pts: list[np.ndarray] = []
+    n = 2 * int(rng.integers(20, 50))
+    while len(pts) < n:
+        q = rng.uniform(0, 10, 2)
+        if site.buffer(-1e-3).contains(Point(q)):
+            pts.append(q)
+    dist = FreeSpace.of(site).distances(np.array(pts))
+    full = distance_matching(dist, exact_max=10_000)
+    sparse = distance_matching(dist, exact_max=0)
+    for m in (full, sparse):
+        assert sorted(i for p in m for i in p) == list(range(len(pts)))
+
+    def w(pairs: list[tuple[int, int]]) -> float:
+        return float(sum(dist[i, j] for i, j in pairs))
+
+    assert w(sparse) == pytest.approx(w(full), rel=1e-9)
+
+
+def test_many_odd_vertices_on_a_non_convex_site_match_quickly() -> None:
+    """600 odd vertices on an L-shaped site (the complete graph's blossom took minutes):
+    a perfect matching of every odd vertex, each pair joined by a free path."""
+    from shapely.geometry import box
+
+    site = box(0, 0, 8, 8).difference(box(4, 4, 8, 8))
+    rng = np.random.default_rng(7)
+    g = nx.MultiGraph()
+    k = 0
+    while g.number_of_nodes() < 600:
+        q = rng.uniform(0, 8, 2)
+        if site.buffer(-0.05).contains(Point(q)):
+            g.add_node(k, pos=q)
+            k += 1
+    for i in range(0, 600, 2):  # 300 disjoint edges: every vertex odd
+        g.add_edge(i, i + 1)
+    out = match_odd_vertices(g, site)
+    assert sorted(i for u, v, _ in out for i in (u, v)) == list(range(600))
+    for _, _, geom in out:
+        assert site.buffer(1e-9).covers(LineString(geom))
 
 
 def test_matching_is_minimum_on_small_sets_by_brute_force() -> None:

@@ -43,6 +43,7 @@ Edges:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import networkx as nx
@@ -342,12 +343,7 @@ def match_odd_vertices(sim: nx.MultiGraph, workspace: Polygon,
         # Free-path (not Euclidean) distances: around holes and reflex corners.
         space = FreeSpace.of(workspace)
         dist = space.distances(np.array([pos[n] for n in odd]))
-        k = nx.Graph()
-        for i, u in enumerate(odd):
-            for j in range(i + 1, len(odd)):
-                if np.isfinite(dist[i, j]):
-                    k.add_edge(u, odd[j], weight=float(dist[i, j]))
-        pairs = list(nx.min_weight_matching(k, weight="weight"))
+        pairs = [(odd[i], odd[j]) for i, j in distance_matching(dist)]
         for pr in pairs:
             lo, hi = min(pr), max(pr)
             paths[(lo, hi)] = space.path(pos[lo], pos[hi])
@@ -381,10 +377,12 @@ def euclidean_matching(pts: np.ndarray, *, exact_max: int = EXACT_MATCHING_MAX,
         raise ValueError("a perfect matching needs an even number of points")
     if n == 0:
         return []
-    if n <= exact_max:
-        from scipy.spatial import cKDTree
+    from scipy.spatial import cKDTree
 
-        dist, idx = cKDTree(pts).query(pts, k=n)
+    pts = np.asarray(pts, dtype=float)
+    tree = cKDTree(pts)
+    if n <= exact_max:
+        dist, idx = tree.query(pts, k=n)
         g = nx.Graph()
         g.add_nodes_from(range(n))
         for i in range(n):
@@ -392,24 +390,80 @@ def euclidean_matching(pts: np.ndarray, *, exact_max: int = EXACT_MATCHING_MAX,
                 g.add_edge(i, int(j), weight=float(d))
         matching = nx.min_weight_matching(g, weight="weight")
         return [(int(min(p)), int(max(p))) for p in matching]
-    return _sparse_matching(np.asarray(pts, dtype=float), min(neighbours, n - 1))
+
+    def candidates(k: int) -> tuple[np.ndarray, np.ndarray]:
+        _, idx = tree.query(pts, k=k + 1)
+        e = _pairs(np.repeat(np.arange(n), k), idx[:, 1:].reshape(-1))
+        return e, np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1)
+
+    return _sparse_matching(n, min(neighbours, n - 1), candidates)
 
 
-def _sparse_matching(pts: np.ndarray, k: int) -> list[tuple[int, int]]:
-    """Perfect matching on the ``k``-nearest-neighbour graph (doubling ``k`` until one exists)."""
+def distance_matching(dist: np.ndarray, *, exact_max: int = EXACT_MATCHING_MAX,
+                      neighbours: int = MATCHING_NEIGHBOURS) -> list[tuple[int, int]]:
+    """Minimum-weight perfect matching of points given their distance matrix.
+
+    ``dist`` is symmetric, ``inf`` where two points cannot reach each other
+    (such pairs are never matched).  As :func:`euclidean_matching`: the
+    complete graph up to ``exact_max`` points, beyond it each point's
+    ``neighbours`` nearest by ``dist`` and PyMatching's sparse blossom; a
+    pair joined through other points is no worse for a metric such as
+    free-path length (the triangle inequality holds), so the matching is as
+    good as the candidate graph's.
+
+    >>> d = np.array([[0, 1, 5, 6], [1, 0, 6, 5], [5, 6, 0, 1], [6, 5, 1, 0]], dtype=float)
+    >>> sorted(distance_matching(d))
+    [(0, 1), (2, 3)]
+    """
+    n = len(dist)
+    if n % 2:
+        raise ValueError("a perfect matching needs an even number of points")
+    if n == 0:
+        return []
+    if n <= exact_max:
+        return _complete_matching(dist)
+    finite = np.where(np.isfinite(dist), dist, np.inf)
+    np.fill_diagonal(finite, np.inf)
+
+    def candidates(k: int) -> tuple[np.ndarray, np.ndarray]:
+        idx = np.argpartition(finite, k - 1, axis=1)[:, :k]
+        i, j = np.repeat(np.arange(n), k), idx.reshape(-1)
+        keep = np.isfinite(finite[i, j])
+        e = _pairs(i[keep], j[keep])
+        return e, dist[e[:, 0], e[:, 1]]
+
+    return _sparse_matching(n, min(neighbours, n - 1), candidates)
+
+
+def _complete_matching(dist: np.ndarray) -> list[tuple[int, int]]:
+    """networkx's blossom on every finite pair of ``dist`` (small point sets)."""
+    n = len(dist)
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.isfinite(dist[i, j]):
+                g.add_edge(i, j, weight=float(dist[i, j]))
+    matching = nx.min_weight_matching(g, weight="weight")
+    return sorted((int(min(p)), int(max(p))) for p in matching)
+
+
+def _pairs(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Distinct unordered pairs (lower index first) of the index arrays, no loops."""
+    e = np.unique(np.column_stack([np.minimum(i, j), np.maximum(i, j)]), axis=0)
+    return e[e[:, 0] != e[:, 1]]
+
+
+def _sparse_matching(n: int, k: int,
+                     candidates: Callable[[int], tuple[np.ndarray, np.ndarray]]
+                     ) -> list[tuple[int, int]]:
+    """Perfect matching on the candidate graph of ``k`` neighbours per point (pairs and
+    weights from ``candidates(k)``), doubling ``k`` until one exists."""
     import pymatching
     import scipy.sparse as sp
-    from scipy.spatial import cKDTree
 
-    n = len(pts)
-    tree = cKDTree(pts)
     while True:
-        _, idx = tree.query(pts, k=k + 1)
-        i = np.repeat(np.arange(n), k)
-        j = idx[:, 1:].reshape(-1)
-        e = np.unique(np.column_stack([np.minimum(i, j), np.maximum(i, j)]), axis=0)
-        e = e[e[:, 0] != e[:, 1]]
-        w = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1)
+        e, w = candidates(k)
         cols = np.arange(len(e))
         H = sp.csc_matrix((np.ones(2 * len(e), dtype=np.uint8),
                            (e.T.reshape(-1), np.concatenate([cols, cols]))), shape=(n, len(e)))
