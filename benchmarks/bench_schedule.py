@@ -116,10 +116,12 @@ def report(rows: list[dict], planners: list[str], command: str, total: int,
              f"{settings.dt} s at the simulator's safety distance {distance:.3f} m; the "
              f"deconfliction keeps {distance + settings.margin:.3f} m (margin "
              f"{settings.margin} m).  Makespan = slowest robot's nominal finishing time.", "",
-             "Growth is measured against the plan the planner makes without deconfliction; "
-             "the deconfliction may schedule the planner's alternatives too and keep the one "
-             "cheapest after its waits (`plans` scheduled per map, mean; `alternative`: maps "
-             "where one won).", "",
+             "Growth is measured against the plan the planner makes without deconfliction.  "
+             "The deconfliction may schedule the planner's alternatives too (HCMR's other "
+             "splits, the SCC tour, mGreedy's plan) and keep, of those no dearer in "
+             "sum L + alpha max t_f than the planner's own plan after its waits, the quickest "
+             "after waits (`plans` scheduled per map, mean; `alternative`: maps where one "
+             "won).", "",
              "| planner | maps | conflicts_timed before (maps) | after (maps) | makespan growth "
              "mean | median | max | objective growth mean | waiting mean [s] | max [s] | "
              "fallback maps | pull-over maps | plans | alternative | "
