@@ -264,6 +264,30 @@ def test_progress_gates_order_shared_places() -> None:
     assert any(np.isfinite(r).any() for r in gates.required)
 
 
+def test_progress_gates_see_the_body_drive_on_past_a_service_pass() -> None:
+    """The nozzle trails the body, so a robot's body drives up to D past the end of a
+    service pass: a team-mate crossing 0.6 m beyond that end later (outside the gate
+    distance of the planned path, inside it of the overshoot) waits for the pass to end,
+    and only with the overshoot counted.  The requirement still points strictly back."""
+    sc = Scenario(workspace=Scenario.rectangle(3.0, 2.0),
+                  cracks=CrackNetwork.from_lists([[(0.2, 1.0), (1.0, 1.0)]]))
+    a = RobotPath((Segment(Mode.SERVICE, [(0.2, 1.0), (1.0, 1.0)],
+                           crack=np.array([(0.2, 1.0), (1.0, 1.0)])),
+                   Segment(Mode.TRANSIT, [(1.0, 1.0), (1.0, 1.9)])))
+    b = RobotPath((Segment.waiting((1.6, 0.1), 30.0),
+                   Segment(Mode.EXPLORE, [(1.6, 0.1), (1.6, 1.9)])))
+    plan = Plan("x", sc, (a, b))
+    t_end = a.timestamps(sc.robot)[1]
+    with_overshoot = progress_gates(plan)
+    without = progress_gates(plan, overshoot=0.0)
+    assert not np.isfinite(without.required[1][0]).any()
+    need = with_overshoot.required[1][0]
+    assert np.isfinite(need).any() and need.max() == pytest.approx(t_end)
+    times = np.arange(len(need)) * with_overshoot.dt
+    first = int(np.flatnonzero(np.isfinite(need))[0])
+    assert need[first] <= times[first] - with_overshoot.lookahead + 1e-9
+
+
 def test_plan_cli_writes_schedule_and_no_deconflict_switches_off(tmp_path: Path) -> None:
     from doublecover.cracks.generator import demo_scenario
 

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from doublecover.params import RobotParams
 from doublecover.schedule.timing import Exempt, Timeline, depot_points, schedule_safety_distance
-from doublecover.trajectory import Plan
+from doublecover.trajectory import Mode, Plan, RobotPath
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,8 @@ class ProgressGates:
 
 
 def progress_gates(plan: Plan, *, distance: float | None = None, margin: float = 0.05,
-                   dt: float = 0.1, lookahead: float = 0.5) -> ProgressGates:
+                   dt: float = 0.1, lookahead: float = 0.5,
+                   overshoot: float | None = None) -> ProgressGates:
     """The gates of a (deconflicted) plan.
 
     Parameters
@@ -77,6 +79,10 @@ def progress_gates(plan: Plan, *, distance: float | None = None, margin: float =
     lookahead : float
         Gate look-ahead [s]; also the least nominal time between two robots'
         visits that is ordered.
+    overshoot : float, optional
+        How far a robot's body drives on past the end of a service pass [m]
+        (the nozzle trails the body: up to the nozzle offset D, the default);
+        the places it reaches count as visited at the pass's end.  0: none.
 
     Examples
     --------
@@ -95,23 +101,58 @@ def progress_gates(plan: Plan, *, distance: float | None = None, margin: float =
     d = (schedule_safety_distance(robot) if distance is None else distance) + margin
     lines = [Timeline.of(p, robot) for p in plan.robots]
     exempt = Exempt(depot_points(plan.robots, d))
+    reach = robot.D if overshoot is None else overshoot
     grids, pos, active = [], [], []
-    for ln in lines:
+    for ln, path in zip(lines, plan.robots, strict=True):
         t = np.arange(int(math.ceil(ln.end / dt)) + 1) * dt
         p = ln.at(t)
-        grids.append(t)
-        pos.append(p)
-        active.append(~exempt.mask(ln, t, p))
+        a = ~exempt.mask(ln, t, p)
+        te, pe = _overshoots(path, robot, reach)
+        # Overshoot samples go after the grid: robot j's requirement rows stay its grid.
+        grids.append(np.concatenate([t, te]))
+        pos.append(np.vstack([p, pe]))
+        active.append(np.concatenate([a, np.ones(len(te), dtype=bool)]))
     n = len(lines)
     required = []
     for j in range(n):
-        req = np.full((n, len(grids[j])), -math.inf)
+        k_grid = int(math.ceil(lines[j].end / dt)) + 1
+        req = np.full((n, k_grid), -math.inf)
         for i in range(n):
             if i != j and active[i].any() and active[j].any():
-                req[i] = _requirement(grids[j], pos[j], active[j], grids[i], pos[i], active[i],
-                                      d, lookahead)
+                r = _requirement(grids[j], pos[j], active[j], grids[i], pos[i], active[i],
+                                 d, lookahead)
+                req[i] = r[:k_grid]
+                # An overshoot sample of j at a pass's end gates j's grid point of that time.
+                k_end = np.minimum(np.round(grids[j][k_grid:] / dt).astype(int), k_grid - 1)
+                np.maximum.at(req[i], k_end, r[k_grid:])
         required.append(np.maximum.accumulate(req, axis=1))
     return ProgressGates(dt, lookahead, tuple(required))
+
+
+def _overshoots(path: RobotPath, robot: RobotParams, reach: float,
+                step: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Points a robot's body may reach past the end of each service pass, straight on
+    along the pass's last direction up to ``reach`` [m] every ``step``, with the
+    pass's nominal end time: (times (M,), points (M, 2))."""
+    times: list[float] = []
+    points: list[np.ndarray] = []
+    if reach <= 0:
+        return np.zeros(0), np.zeros((0, 2))
+    bounds = path.timestamps(robot)
+    offsets = np.arange(1, int(math.ceil(reach / step)) + 1) * reach / math.ceil(reach / step)
+    for k, seg in enumerate(path.segments):
+        if seg.mode is not Mode.SERVICE or len(seg.xy) < 2:
+            continue
+        tangent = seg.xy[-1] - seg.xy[-2]
+        norm = float(np.hypot(*tangent))
+        if norm <= 1e-12:
+            continue
+        end = float(bounds[k]) + seg.duration(robot)
+        points.append(seg.xy[-1] + np.outer(offsets, tangent / norm))
+        times.extend([end] * len(offsets))
+    if not points:
+        return np.zeros(0), np.zeros((0, 2))
+    return np.asarray(times), np.vstack(points)
 
 
 def _requirement(tj: np.ndarray, pj: np.ndarray, aj: np.ndarray, ti: np.ndarray,
