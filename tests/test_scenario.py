@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -79,3 +80,20 @@ def test_config_file(tmp_path) -> None:
     cfg.write_text("robot: [1, 2\n")
     with pytest.raises(InvalidScenarioError, match="not valid YAML"):
         load_config(cfg)
+
+
+def test_a_workspace_with_holes_keeps_them_through_to_dict() -> None:
+    """A workspace polygon with holes survives to_dict / from_dict (plan.json), so the
+    reloaded site is the same (was: the holes were dropped, the site 1 m^2 larger); a
+    simple site's dict has no holes key."""
+    from shapely.geometry import box
+
+    ws = box(0, 0, 4, 4).difference(box(1, 1, 2, 2))
+    sc = Scenario(workspace=ws, cracks=CrackNetwork.from_lists([[(3, 0.5), (3, 3.5)]]))
+    back = Scenario.from_dict(json.loads(json.dumps(sc.to_dict())))
+    assert back.workspace.symmetric_difference(sc.workspace).area < 1e-12
+    assert back.centre_space.symmetric_difference(sc.centre_space).area < 1e-9
+    assert back.workspace.area == pytest.approx(15.0)
+    assert "workspace_holes" not in sc.replace(workspace=box(0, 0, 4, 4)).to_dict()
+    with pytest.raises(InvalidScenarioError, match="workspace hole 0"):
+        Scenario.from_dict({**sc.to_dict(), "workspace_holes": [[[1, 1], [2, 2]]]})

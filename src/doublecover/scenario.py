@@ -293,8 +293,8 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready description (workspace exterior, cracks, parameters)."""
-        return {
+        """A JSON-ready description (workspace exterior and holes, cracks, parameters)."""
+        out: dict[str, Any] = {
             "name": self.name,
             "workspace": [list(map(float, c)) for c in self.workspace.exterior.coords],
             "cracks": [p.tolist() for p in self.cracks.polylines],
@@ -305,6 +305,10 @@ class Scenario:
             "obstacles": [[list(map(float, c)) for c in ob.exterior.coords]
                           for ob in self.obstacles],
         }
+        if self.workspace.interiors:  # only then: files of simple sites stay as they were
+            out["workspace_holes"] = [[list(map(float, c)) for c in ring.coords]
+                                      for ring in self.workspace.interiors]
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
@@ -312,10 +316,12 @@ class Scenario:
 
         ``workspace`` is either ``[l, w]`` (a rectangle) or a list of
         ``[x, y]`` vertices; ``cracks`` is a list of polylines; the optional
-        ``obstacles`` a list of polygons, each a list of ``[x, y]`` vertices.
+        ``obstacles`` a list of polygons, each a list of ``[x, y]`` vertices;
+        the optional ``workspace_holes`` the rings of holes in the workspace
+        polygon itself (as :meth:`to_dict` writes a workspace with holes).
         """
         allowed = {"name", "workspace", "cracks", "robot", "team", "start_poses", "sweep_angle",
-                   "obstacles"}
+                   "obstacles", "workspace_holes"}
         unknown = set(data) - allowed
         if unknown:
             raise InvalidScenarioError(f"unknown scenario key(s): {', '.join(sorted(unknown))}")
@@ -325,7 +331,7 @@ class Scenario:
                 f"the scenario has no {' and no '.join(repr(k) for k in missing)}: a scenario "
                 "needs 'workspace' ([l, w] or [[x, y], ...]) and 'cracks' ([[[x, y], ...], ...])")
         return cls(
-            workspace=_workspace_from(data["workspace"]),
+            workspace=_workspace_from(data["workspace"], data.get("workspace_holes")),
             cracks=_cracks_from(data["cracks"]),
             robot=RobotParams.from_dict(data.get("robot") or {}),
             team=TeamParams.from_dict(data.get("team") or {}),
@@ -390,15 +396,19 @@ def _points(value: Any, what: str, width: int) -> np.ndarray:
         raise InvalidScenarioError(f"{what} must hold only finite numbers") from None
 
 
-def _workspace_from(value: Any) -> Polygon:
+def _workspace_from(value: Any, holes: Any = None) -> Polygon:
     if (isinstance(value, (list, tuple)) and len(value) == 2
             and not any(isinstance(v, (list, tuple)) for v in value)):
-        return Scenario.rectangle(_number(value[0], "workspace length"),
-                                  _number(value[1], "workspace width"))
-    xy = _points(value, "workspace (a list of [x, y] vertices, or [length, width])", 2)
-    if len(xy) < 3:
-        raise InvalidScenarioError(f"the workspace polygon needs 3 or more vertices, got {len(xy)}")
-    return Polygon(xy)
+        ws = Scenario.rectangle(_number(value[0], "workspace length"),
+                                _number(value[1], "workspace width"))
+    else:
+        xy = _points(value, "workspace (a list of [x, y] vertices, or [length, width])", 2)
+        if len(xy) < 3:
+            raise InvalidScenarioError(
+                f"the workspace polygon needs 3 or more vertices, got {len(xy)}")
+        ws = Polygon(xy)
+    rings = _rings_from(holes, "workspace_holes", "workspace hole")
+    return Polygon(ws.exterior, [r.exterior for r in rings]) if rings else ws
 
 
 def _cracks_from(value: Any) -> CrackNetwork:
@@ -409,16 +419,21 @@ def _cracks_from(value: Any) -> CrackNetwork:
 
 
 def _obstacles_from(value: Any) -> tuple[Polygon, ...]:
+    return _rings_from(value, "obstacles", "obstacle")
+
+
+def _rings_from(value: Any, key: str, what: str) -> tuple[Polygon, ...]:
+    """Polygons from a list of rings ``[[x, y], ...]`` under ``key`` (None: none)."""
     if value is None:
         return ()
     if not isinstance(value, (list, tuple)):
         raise InvalidScenarioError(
-            f"'obstacles' must be a list of polygons [[x, y], ...], got {type(value).__name__}")
+            f"'{key}' must be a list of polygons [[x, y], ...], got {type(value).__name__}")
     out = []
     for i, ring in enumerate(value):
-        xy = _points(ring, f"obstacle {i} (a list of [x, y] vertices)", 2)
+        xy = _points(ring, f"{what} {i} (a list of [x, y] vertices)", 2)
         if len(xy) < 3:
-            raise InvalidScenarioError(f"obstacle {i} needs 3 or more vertices, got {len(xy)}")
+            raise InvalidScenarioError(f"{what} {i} needs 3 or more vertices, got {len(xy)}")
         out.append(Polygon(xy))
     return tuple(out)
 
