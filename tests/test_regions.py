@@ -218,3 +218,20 @@ def test_start_poses_are_matched_to_the_joined_paths():
     assert_plan_ok(p)
     firsts = np.array([r.segments[0].xy[0] for r in p.robots])
     assert np.allclose(firsts, starts[:, :2])
+
+
+def test_region_joined_plans_are_deconflicted_as_a_whole():
+    """plan_regions(deconflict=True), the CLI's default: the joined team has no close
+    approach left in nominal time (or reports what it could not resolve), keeps every
+    invariant, and differs from the plain join only by waits and pull-overs."""
+    ws, cracks = _fixed_site()
+    sc = _site(ws, cracks, 3)
+    plain = plan_regions(sc, planner="lawnmower", regions=3, jobs=1)
+    p = plan_regions(sc, planner="lawnmower", regions=3, jobs=1, deconflict=True)
+    assert_plan_ok(p)
+    rep = p.info["deconfliction"]
+    assert p.metrics["conflicts_timed"] == 0 or rep["unresolved"] > 0
+    assert p.metrics["total_path_length_m"] == pytest.approx(
+        plain.metrics["total_path_length_m"] + rep["pullover_length_m"])
+    assert p.metrics["task_time_s"] >= plain.metrics["task_time_s"] - 1e-9
+    assert "deconfliction" not in plain.info

@@ -258,7 +258,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                  extra_timings=timings, deconflict=deconflict)
     elif k > 1:
         result = plan_regions(sc, planner=args.planner, seed=args.seed, regions=k,
-                              jobs=args.jobs, scheduler=args.scheduler, extra_timings=timings)
+                              jobs=args.jobs, scheduler=args.scheduler, extra_timings=timings,
+                              deconflict=deconflict)
     else:
         result = plan(sc, planner=args.planner, seed=args.seed, extra_timings=timings,
                       deconflict=deconflict)

@@ -1,11 +1,9 @@
 """Regions for large sites: cut, plan each region on its own, join into one plan.
 
-A site many times the paper's is cut into regions of ``region_work`` (default
-:data:`REGION_WORK_S`) seconds of nominal work each, every region is planned
-independently (any planner, :func:`doublecover.pipeline.plan` on a sub-scenario),
-in parallel on local processes or a Dask cluster, and the region plans are
-joined into one :class:`~doublecover.trajectory.Plan` with the whole site's
-metrics.  Not :mod:`doublecover.decomposition.regions` (stage 3, A_c and A_w).
+A large site is cut into regions of ``region_work`` (:data:`REGION_WORK_S`)
+seconds of nominal work, each planned on its own (any planner, in parallel on
+processes or Dask) and joined into one :class:`~doublecover.trajectory.Plan`
+with the whole site's metrics.  Not :mod:`doublecover.decomposition.regions`.
 
 Choices
 -------
@@ -15,33 +13,27 @@ sense already (its 2r-wide band) swept in lanes 2r apart at v_e.  Regions
 are balanced on it, not on area.
 
 Cutting and robots, one recursive bisection of the site's bounding box in
-the planning frame (lanes along y), always across the longer side.  A cell
-with n > 1 robots is cut in the ratio n // 2 : n - n // 2 of its work, its
-K regions following in proportion; a cell with one robot is cut into its k
-regions, halves of k // 2 : k - k // 2 regions' work, all driven by that
-robot; a cell meant for one region is a region, planned with all its robots.
-So every robot's share of the work is balanced by the cuts themselves (no
-integer apportionment of robots to unequal regions), N >= K gives each
-region at least one robot, and N < K gives each robot a run of neighbouring
-regions (depth-first order), which it drives in order, each forwards or
-backwards as a dynamic programme finds shortest, with a transit between them
-(a free path inside W; the only place a robot leaves its own regions).
+the planning frame (lanes along y), across the longer side.  A cell with
+n > 1 robots is cut n // 2 : n - n // 2 of its work, its K regions in
+proportion; a cell with one robot into its k regions, k // 2 : k - k // 2,
+all driven by that robot; a cell meant for one region is a region, planned
+with all its robots.  So the cuts balance every robot's work (no integer
+apportionment), N >= K gives each region a robot, and N < K gives each
+robot a run of neighbouring regions (depth-first order), driven in order,
+each forwards or backwards as a dynamic programme finds shortest, joined by
+free-path transits (the only place a robot leaves its own regions).
 
-The cut line comes from a 1-D search over candidate lines: among those
-within :data:`BALANCE_WINDOW` of a region's work from the balanced line, the
-one crossing the fewest crack segments, so region borders run between
-cracks where they can.  A crack that still crosses a border is cut there,
-and each piece is serviced once by the region that holds it (as S-mSCC does
-at its strip borders; pieces shorter than
-:data:`~doublecover.routing.baselines.MIN_PIECE` are dropped, the
-neighbour's piece ends at the same point).  Each side must keep some crack
-and stay one connected polygon, else the candidate is skipped.
+The cut line: among candidate lines within :data:`BALANCE_WINDOW` of a
+region's work from the balanced one, the one crossing the fewest crack
+segments.  A crack still crossing a border is cut there, each piece
+serviced by the region holding it (as S-mSCC does at strip borders; pieces
+under :data:`~doublecover.routing.baselines.MIN_PIECE` dropped).  Each side
+must keep some crack and stay one connected polygon.
 
-``K = auto``: one region per :data:`REGION_WORK_S` of work, and no cut at
-all below :data:`AUTO_MIN_REGIONS` regions' worth, so maps of the paper's
-size plan exactly as in one piece.  Region k is planned with the seed
-``SeedSequence([seed, k])``: the plan depends on the seed and the cut only,
-never on where or in which order the regions ran.
+``K = auto``: one region per :data:`REGION_WORK_S` of work, no cut below
+:data:`AUTO_MIN_REGIONS` regions' worth (paper-sized maps plan whole).
+Region k's seed is ``SeedSequence([seed, k])``: the plan depends on the
+seed and the cut only, never on where or in which order regions ran.
 """
 
 from __future__ import annotations
@@ -65,6 +57,7 @@ from doublecover.metrics import evaluate
 from doublecover.pipeline import plan, prepare, to_planning_frame
 from doublecover.routing.baselines import clip_cracks
 from doublecover.scenario import CrackNetwork, RobotParams, Scenario, TeamParams
+from doublecover.schedule import deconflict as deconflict_paths
 from doublecover.trajectory import Mode, Plan, RobotPath, Segment
 
 #: Default nominal work per region [s] (``region_work``): about one paper-sized
@@ -416,10 +409,6 @@ def run_tasks(tasks: Sequence[RegionTask], *, jobs: int | None = None,
 
 # ----------------------------------------------------------------- joining
 
-def _reversed(path: RobotPath) -> RobotPath:
-    return RobotPath(tuple(s.reversed() for s in reversed(path.segments)))
-
-
 def _renumbered(path: RobotPath, offset: int) -> RobotPath:
     if offset == 0:
         return path
@@ -452,7 +441,7 @@ def chain_paths(paths: Sequence[RobotPath], workspace: Polygon) -> RobotPath:
     d.reverse()
     segs: list[Segment] = []
     for p, di in zip(paths, d, strict=True):
-        q = p if di == 0 else _reversed(p)
+        q = p if di == 0 else RobotPath(tuple(s.reversed() for s in reversed(p.segments)))
         if segs and not np.allclose(segs[-1].xy[-1], q.segments[0].xy[0], rtol=0, atol=1e-12):
             segs.append(Segment(Mode.TRANSIT, free_path(segs[-1].xy[-1], q.segments[0].xy[0],
                                                         workspace)))
@@ -479,9 +468,10 @@ def true_free_area(results: Sequence[RegionResult], regions: Sequence[Region], r
 
 
 def join_plans(scenario: Scenario, regions: Sequence[Region], results: Sequence[RegionResult],
-               *, planner: str, seed: int, timings: dict[str, float]) -> Plan:
-    """One plan of the whole site from the region plans: a group of several regions
-    is one robot's, chained in order; a group of one region keeps its robots."""
+               *, planner: str, seed: int, timings: dict[str, float],
+               deconflict: bool = False) -> Plan:
+    """One plan of the whole site from the region plans (a group of several regions is
+    one robot's, chained in order), deconflicted as a whole with ``deconflict``."""
     groups: list[list[int]] = []
     for i, reg in enumerate(regions):
         if i and reg.group == regions[i - 1].group:
@@ -506,11 +496,17 @@ def join_plans(scenario: Scenario, regions: Sequence[Region], results: Sequence[
         placed = assign_starts([list(p.segments) for p in robots], scenario.start_poses,
                                scenario.workspace)
         robots = [RobotPath(tuple(p)) for p in placed]
+    info: dict[str, Any] = {}
+    if deconflict and len(robots) > 1:
+        t0 = time.perf_counter()
+        joined, rep = deconflict_paths(tuple(robots), scenario.robot, space=scenario.centre_space)
+        robots, info["deconfliction"] = list(joined), rep.to_dict()
+        timings = {**timings, "schedule": time.perf_counter() - t0}
     t0 = time.perf_counter()
     free_area = true_free_area(results, regions, scenario.robot.r)
     service_length = float(sum(res.plan.metrics["service_length_m"] for res in results))
     timings = {**timings, "region_join": time.perf_counter() - t0}
-    info = {"regions": [
+    info |= {"regions": [
         {"index": i, "work_s": round(reg.work, 3), "area_m2": round(reg.polygon.area, 6),
          "bounds": [round(v, 9) for v in reg.polygon.bounds], "cracks": len(reg.cracks),
          "robots": [j for j, o in enumerate(owner) if i in o],
@@ -551,8 +547,8 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
                  scheduler: str | None = None,
                  extra_timings: dict[str, float] | None = None,
                  region_work: float = REGION_WORK_S,
-                 runner: Callable[[Sequence[RegionTask]], Iterable[RegionResult]] | None = None
-                 ) -> Plan:
+                 runner: Callable[[Sequence[RegionTask]], Iterable[RegionResult]] | None = None,
+                 deconflict: bool = False) -> Plan:
     """Plan a site in regions (module docstring), or whole when it is small.
 
     Parameters
@@ -575,6 +571,8 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
         Nominal work per region [s] of ``auto`` (:func:`auto_regions`).
     runner : callable, optional
         Replaces :func:`run_tasks` (tests).
+    deconflict : bool
+        Deconflict the joined plan in time (:func:`join_plans`; the CLI's default).
 
     Returns
     -------
@@ -584,7 +582,8 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
     """
     k = resolve_regions(scenario, regions, region_work)
     if k == 1:
-        return plan(scenario, planner=planner, seed=seed, extra_timings=extra_timings)
+        return plan(scenario, planner=planner, seed=seed, extra_timings=extra_timings,
+                    deconflict=deconflict)
     t0 = time.perf_counter()
     cut = cut_site(scenario, k)
     tasks = [RegionTask(i, scenario.replace(
@@ -597,4 +596,5 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
                    else run_tasks(tasks, jobs=jobs, scheduler=scheduler))
     t2 = time.perf_counter()
     timings = {**dict(extra_timings or {}), "region_cut": t1 - t0, "regions": t2 - t1}
-    return join_plans(scenario, cut, results, planner=planner, seed=seed, timings=timings)
+    return join_plans(scenario, cut, results, planner=planner, seed=seed, timings=timings,
+                      deconflict=deconflict)
