@@ -353,3 +353,31 @@ def test_simulation_runs_a_plan_with_waits() -> None:
     m = res.metrics()
     assert m["schedule_hold_time_s"] >= len(k) * res.dt - 1e-9
     assert m["avoidance_time_s"] == 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(2, 4), st.integers(0, 2**32 - 1))
+def test_the_robot_with_the_least_progress_is_never_held(n: int, seed: int) -> None:
+    """Gates whose every requirement points at least the look-ahead back (as
+    progress_gates builds them) never hold the least advanced robot, whatever the
+    progress values, on or off the grid: no deadlock.  (The gate of the next grid time
+    could ask for up to dt more, and two robots 0.01 s apart each waited for the
+    other.)"""
+    from doublecover.schedule import ProgressGates
+
+    rng = np.random.default_rng(seed)
+    dt, lookahead, k = 0.1, 0.5, 400
+    times = np.arange(k) * dt
+    required = []
+    for j in range(n):
+        # Requirements as late as allowed (a team-mate just ahead) or further back.
+        back = np.where(rng.uniform(size=(n, k)) < 0.5, 0.0, rng.uniform(0, 5, (n, k)))
+        req = np.where(rng.uniform(size=(n, k)) < 0.3, times - lookahead - back, -np.inf)
+        req[j] = -np.inf
+        required.append(np.maximum.accumulate(req, axis=1))
+    gates = ProgressGates(dt, lookahead, tuple(required))
+    progress = rng.uniform(0, k * dt, n)
+    if rng.uniform() < 0.5:  # robots side by side, a hair apart, on or off the grid
+        progress = np.round(progress[0], 1) + rng.integers(0, 3, n) * 0.01
+    least = int(np.argmin(progress))
+    assert gates.allows(least, progress)

@@ -23,6 +23,10 @@ from doublecover.params import RobotParams
 from doublecover.schedule.timing import Exempt, Timeline, depot_points, schedule_safety_distance
 from doublecover.trajectory import Mode, Plan, RobotPath
 
+#: Progress within this of a needed nominal time counts as past it [s] (grid times
+#: such as ``46 * 0.1 - 0.5`` land a hair above the progress they were built from).
+_PAST_TOL = 1e-6
+
 
 @dataclass(frozen=True)
 class ProgressGates:
@@ -45,21 +49,28 @@ class ProgressGates:
     required: tuple[np.ndarray, ...]
 
     def needs(self, j: int, progress: float) -> np.ndarray:
-        """What robot ``j`` at nominal progress ``progress`` [s] needs, (N,) [s]."""
+        """What robot ``j`` at nominal progress ``progress`` [s] needs, (N,) [s].
+
+        The gate of the last grid time at or before ``progress + lookahead``, so
+        every need is at most ``progress`` itself (a later grid time could ask
+        for up to ``dt`` more: two robots side by side then each waited for the
+        other, a deadlock seen on the lawnmower's U80 plan).
+        """
         req = self.required[j]
         if req.shape[1] == 0:
             return np.full(req.shape[0], -math.inf)
-        k = min(int(math.ceil((progress + self.lookahead) / self.dt)), req.shape[1] - 1)
+        k = min(int(math.floor((progress + self.lookahead) / self.dt + 1e-9)), req.shape[1] - 1)
         return req[:, max(k, 0)]
 
     def allows(self, j: int, progress: np.ndarray, own: float | None = None) -> bool:
         """Robot ``j`` may advance, given every robot's progress (N,) [s] (inf: done).
 
-        ``own`` replaces ``progress[j]`` as robot ``j``'s own progress.
+        ``own`` replaces ``progress[j]`` as robot ``j``'s own progress.  A robot
+        that has reached the nominal time it is needed past counts as past it.
         """
         need = self.needs(j, float(progress[j] if own is None else own))
         others = np.arange(len(need)) != j
-        return bool(np.all(progress[others] > need[others]))
+        return bool(np.all(progress[others] >= need[others] - _PAST_TOL))
 
 
 def progress_gates(plan: Plan, *, distance: float | None = None, margin: float = 0.05,
