@@ -288,6 +288,21 @@ def test_progress_gates_see_the_body_drive_on_past_a_service_pass() -> None:
     assert need[first] <= times[first] - with_overshoot.lookahead + 1e-9
 
 
+def test_progress_gates_count_the_body_beside_a_service_pass() -> None:
+    """On a service pass the plan's path is the nozzle's and the body may be D from it:
+    a team-mate crossing 0.6 m from the middle of the pass later (outside the gate
+    distance of the nozzle's path, inside it plus D) is ordered after the pass."""
+    sc = Scenario(workspace=Scenario.rectangle(3.0, 2.0),
+                  cracks=CrackNetwork.from_lists([[(0.2, 1.0), (2.0, 1.0)]]))
+    a = RobotPath((Segment(Mode.SERVICE, [(0.2, 1.0), (2.0, 1.0)],
+                           crack=np.array([(0.2, 1.0), (2.0, 1.0)])),))
+    b = RobotPath((Segment.waiting((1.1, 1.6), 60.0),
+                   Segment(Mode.EXPLORE, [(1.1, 1.6), (2.9, 1.6)])))
+    plan = Plan("x", sc, (a, b))
+    assert np.isfinite(progress_gates(plan).required[1][0]).any()
+    assert not np.isfinite(progress_gates(plan, overshoot=0.0).required[1][0]).any()
+
+
 def test_plan_cli_writes_schedule_and_no_deconflict_switches_off(tmp_path: Path) -> None:
     from doublecover.cracks.generator import demo_scenario
 

@@ -92,7 +92,8 @@ class SimulationSettings:
     gate_margin : float
         Added to the safety distance for the gates [m].
     gate_lookahead : float
-        How far ahead in nominal time a robot checks its gate [s].
+        How far ahead in nominal time a robot checks its gate [s] (the gate of
+        the last 0.1 s grid time within it: 0.6 s looks 0.5-0.6 s ahead).
     """
 
     agent: AgentSettings = field(default_factory=AgentSettings)
@@ -103,7 +104,7 @@ class SimulationSettings:
     nozzle_simplify: float = 2e-4
     gates: bool = True
     gate_margin: float = 0.05
-    gate_lookahead: float = 0.5
+    gate_lookahead: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("max_time_factor", "max_time_margin", "crack_sample_spacing",

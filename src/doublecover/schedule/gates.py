@@ -74,7 +74,7 @@ class ProgressGates:
 
 
 def progress_gates(plan: Plan, *, distance: float | None = None, margin: float = 0.05,
-                   dt: float = 0.1, lookahead: float = 0.5,
+                   dt: float = 0.1, lookahead: float = 0.6,
                    overshoot: float | None = None) -> ProgressGates:
     """The gates of a (deconflicted) plan.
 
@@ -91,9 +91,11 @@ def progress_gates(plan: Plan, *, distance: float | None = None, margin: float =
         Gate look-ahead [s]; also the least nominal time between two robots'
         visits that is ordered.
     overshoot : float, optional
-        How far a robot's body drives on past the end of a service pass [m]
-        (the nozzle trails the body: up to the nozzle offset D, the default);
-        the places it reaches count as visited at the pass's end.  0: none.
+        How far a robot's body may be from its nozzle on a service pass [m]
+        (the nozzle offset D, the default): the plan's service path is the
+        nozzle's, so a service sample is near another when closer than the
+        distance plus this, and the places the body reaches driving on past a
+        pass's end count as visited at the pass's end.  0: none.
 
     Examples
     --------
@@ -113,7 +115,7 @@ def progress_gates(plan: Plan, *, distance: float | None = None, margin: float =
     lines = [Timeline.of(p, robot) for p in plan.robots]
     exempt = Exempt(depot_points(plan.robots, d))
     reach = robot.D if overshoot is None else overshoot
-    grids, pos, active = [], [], []
+    grids, pos, active, body = [], [], [], []
     for ln, path in zip(lines, plan.robots, strict=True):
         t = np.arange(int(math.ceil(ln.end / dt)) + 1) * dt
         p = ln.at(t)
@@ -123,6 +125,7 @@ def progress_gates(plan: Plan, *, distance: float | None = None, margin: float =
         grids.append(np.concatenate([t, te]))
         pos.append(np.vstack([p, pe]))
         active.append(np.concatenate([a, np.ones(len(te), dtype=bool)]))
+        body.append(np.concatenate([_servicing(path, robot, t) * reach, np.zeros(len(te))]))
     n = len(lines)
     required = []
     for j in range(n):
@@ -130,8 +133,8 @@ def progress_gates(plan: Plan, *, distance: float | None = None, margin: float =
         req = np.full((n, k_grid), -math.inf)
         for i in range(n):
             if i != j and active[i].any() and active[j].any():
-                r = _requirement(grids[j], pos[j], active[j], grids[i], pos[i], active[i],
-                                 d, lookahead)
+                r = _requirement((grids[j], pos[j], active[j], body[j]),
+                                 (grids[i], pos[i], active[i], body[i]), d, lookahead)
                 req[i] = r[:k_grid]
                 # An overshoot sample of j at a pass's end gates j's grid point of that time.
                 k_end = np.minimum(np.round(grids[j][k_grid:] / dt).astype(int), k_grid - 1)
@@ -166,19 +169,39 @@ def _overshoots(path: RobotPath, robot: RobotParams, reach: float,
     return np.asarray(times), np.vstack(points)
 
 
-def _requirement(tj: np.ndarray, pj: np.ndarray, aj: np.ndarray, ti: np.ndarray,
-                 pi: np.ndarray, ai: np.ndarray, d: float, lookahead: float) -> np.ndarray:
-    """Latest time of robot i near robot j's sample k, at least ``lookahead`` before it."""
+def _servicing(path: RobotPath, robot: RobotParams, t: np.ndarray) -> np.ndarray:
+    """1.0 where the robot is on a service pass at nominal time ``t``, else 0.0."""
+    if not path.segments:
+        return np.zeros(len(t))
+    bounds = path.timestamps(robot)
+    k = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(path.segments) - 1)
+    service = np.array([s.mode is Mode.SERVICE for s in path.segments])
+    return service[k].astype(float)
+
+
+def _requirement(j: tuple[np.ndarray, ...], i: tuple[np.ndarray, ...], d: float,
+                 lookahead: float) -> np.ndarray:
+    """Latest time of robot i near robot j's sample k, at least ``lookahead`` before it.
+
+    Each robot is given as (times, positions, active, body): ``body`` is how far the
+    robot's centre may be from the sample (the nozzle offset on a service pass,
+    where the sample is the nozzle's point), so two samples are near when closer
+    than ``d`` plus both bodies.
+    """
+    tj, pj, aj, bj = j
+    ti, pi, ai, bi = i
     out = np.full(len(tj), -math.inf)
     cand = np.flatnonzero(ai)
     rows = np.flatnonzero(aj)
     tree = cKDTree(pi[cand])
-    hits = tree.query_ball_point(pj[rows], d)
+    hits = tree.query_ball_point(pj[rows], d + bj[rows] + float(bi[cand].max()))
     counts = np.fromiter((len(h) for h in hits), dtype=int, count=len(hits))
     if counts.sum() == 0:
         return out
     k = np.repeat(rows, counts)
     m = cand[np.concatenate([np.asarray(h, dtype=int) for h in hits if len(h)])]
+    near = np.hypot(*(pj[k] - pi[m]).T) < d + bj[k] + bi[m]
+    k, m = k[near], m[near]
     b = ti[m]
     keep = b <= tj[k] - lookahead
     np.maximum.at(out, k[keep], b[keep])
