@@ -101,3 +101,16 @@ def test_statistics_match_real_maps(dist: str, density: int) -> None:
     assert real["components"] / 2.5 <= got["components"] <= real["components"] * 2.5
     assert real["junctions"] / 2.5 - 1 <= got["junctions"] <= real["junctions"] * 2.5 + 1
     assert real["spread"] / 2 <= got["spread"] <= real["spread"] * 2
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_gaussian_cracks_on_an_l_shaped_site_whose_middle_is_outside(seed: int) -> None:
+    """The middle of an L's bounds lies in its notch: a narrow Gaussian centred there
+    placed no seed ('could not place a crack seed', 9 of 198 fuzz maps); it is now
+    centred at the nearest point of the site, and every crack lies inside it."""
+    site = box(0, 0, 6, 6).difference(box(2, 2, 6, 6))
+    net = generate_crack_network(site, density=60, distribution="gaussian", rng=seed,
+                                 sigma=0.02)
+    assert net.polylines
+    grown = site.buffer(1e-9)
+    assert all(shapely.contains_xy(grown, p[:, 0], p[:, 1]).all() for p in net.polylines)

@@ -69,6 +69,7 @@ from typing import Literal
 
 import numpy as np
 import shapely
+import shapely.ops
 from shapely.geometry import Polygon
 
 from doublecover.errors import InvalidScenarioError
@@ -231,6 +232,12 @@ def _seeder(gen: np.random.Generator, inner: Polygon,
     """Draws of crack seeds inside ``inner``: uniform over ``bounds`` or Gaussian."""
     minx, miny, maxx, maxy = bounds
     centre = np.array([(minx + maxx) / 2, (miny + maxy) / 2])
+    if distribution != "uniform" and not shapely.contains_xy(inner, centre[0], centre[1]):
+        # An L- or U-shaped site: the middle of its bounds lies outside (in the notch),
+        # where a narrow Gaussian places no seed; centre it at the nearest point of
+        # the site instead (a rectangle's centre is inside: the paper's maps unchanged).
+        near = shapely.ops.nearest_points(inner, shapely.Point(centre))[0]
+        centre = np.array([near.x, near.y])
     size = np.array([maxx - minx, maxy - miny])
 
     def seed() -> np.ndarray:
