@@ -149,7 +149,7 @@ class _Search:
 
         Shifts are searched in growing windows (most waits are short), and in
         each window only the other robots' samples within the safety distance
-        of the box around ``y``'s stretch are compared (:func:`_bad_shifts`).
+        of the box around ``y``'s stretch are compared (:meth:`first_clear`).
         """
         dt = self.s.dt
         line = self.lines[y]
