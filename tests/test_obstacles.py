@@ -155,6 +155,36 @@ def test_free_paths_are_shortest_and_stay_in_the_centre_space(sc: Scenario, seed
         assert length == pytest.approx(_brute_force(P[i], P[j], F), rel=1e-9, abs=1e-12)
 
 
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(holey_sites(max_obstacles=6), st.sampled_from(["holes", "L", "U"]),
+       st.integers(0, 2**32 - 1))
+def test_visibility_screen_agrees_with_the_exact_test(sc: Scenario, cut: str, seed: int) -> None:
+    """The obstacle-edge screen only skips shapely's ``covers`` where it would say yes.
+
+    Points are drawn inside, outside, on the boundary and at the polygon's
+    vertices (the touching cases the screen must hand to the exact test).
+    """
+    F = sc.centre_space
+    minx, miny, maxx, maxy = F.bounds
+    if cut != "holes":  # a notch (L) or a slot (U) in the outer ring as well
+        w, h = maxx - minx, maxy - miny
+        notch = (box(minx + 0.5 * w, miny + 0.5 * h, maxx + 1, maxy + 1) if cut == "L"
+                 else box(minx + 0.4 * w, miny + 0.3 * h, minx + 0.6 * w, maxy + 1))
+        F = F.difference(notch)
+        if F.is_empty or not isinstance(F, Polygon):
+            return
+    fs = FreeSpace(F)
+    rng = np.random.default_rng(seed)
+    inner = rng.uniform([minx, miny], [maxx, maxy], (60, 2))
+    ring = np.asarray(F.exterior.coords)[:-1]
+    on_edge = np.array([F.exterior.interpolate(t, normalized=True).coords[0]
+                        for t in rng.uniform(0, 1, 15)])
+    pts = np.vstack([inner, ring, on_edge, fs.vertices[:10]])
+    i, j = np.triu_indices(len(pts), 1)
+    exact = shapely.covers(fs.grown, shapely.linestrings(np.stack([pts[i], pts[j]], axis=1)))
+    assert np.array_equal(fs._visible(pts, [], i, j), exact)
+
+
 def test_free_space_is_cached_per_polygon() -> None:
     poly = box(0, 0, 3, 3).difference(box(1, 1, 2, 2))
     assert FreeSpace.of(poly) is FreeSpace.of(Polygon(poly.exterior, poly.interiors))

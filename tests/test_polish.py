@@ -58,3 +58,30 @@ def test_best_insertion_is_the_numpy_matrix_argmin(g, v, seed, scale, ties):
             - np.linalg.norm(a_end - b_start, axis=1)[:, None])
     gi, vi = np.unravel_index(int(np.argmin(cost)), cost.shape)
     assert best_insertion(a_end, b_start, starts, ends, inner) == (gi, vi, cost[gi, vi])
+
+
+# ------------------------------------------------- neighbour-list ordering
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(301, 700))
+def test_neighbour_list_ordering_is_a_permutation_no_longer_than_its_starts(
+        seed: int, n: int) -> None:
+    """Beyond FULL_SEARCH_MAX pieces: a valid order, never longer than the
+    given order or a nearest-neighbour chain it started from, and a local
+    optimum of the listed moves (a second search changes nothing)."""
+    from doublecover.routing import ordering
+
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 10, (n, 2))
+    ends = np.empty((2 * n, 2))
+    ends[0::2], ends[1::2] = a, a + rng.normal(0, 0.3, (n, 2))
+    D = np.linalg.norm(ends[:, None] - ends[None], axis=2)
+    assert n > ordering.FULL_SEARCH_MAX
+    order, rev = ordering.order_ends(D)
+    assert sorted(order.tolist()) == list(range(n))
+    cost = ordering._tour_cost(D, order, rev)
+    base = np.arange(n)
+    assert cost <= ordering._tour_cost(D, base, ordering._orient_greedily(D, base)) + 1e-9
+    assert cost <= ordering._tour_cost(D, *ordering._nearest_neighbour(D, 0, 0)) + 1e-9
+    again = ordering.improve_order(D, order, rev)
+    assert ordering._tour_cost(D, *again) == pytest.approx(cost, abs=1e-9)

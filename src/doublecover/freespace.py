@@ -5,7 +5,13 @@ other (the segment between them stays in the polygon, :data:`TOL`) and
 the all-pairs shortest distances between vertices.  A query between two
 points is then a straight line when they see each other (the fast path), and
 otherwise the best ``p -> vertex -> ... -> vertex -> q`` route, found with
-one min-plus product; no graph is rebuilt per query.  :meth:`FreeSpace.of`
+one min-plus product; no graph is rebuilt per query.  Visibility between many
+points is first screened against the polygon's *obstacles* (its convex hull
+less the polygon: the holes and the pockets of a non-convex outer ring) by a
+numba kernel: a segment between two points of the polygon that keeps clear of
+every obstacle edge stays in the hull and out of the obstacles, so it is
+visible; only the segments that come near an obstacle go to shapely's exact
+``covers`` test.  :meth:`FreeSpace.of`
 keeps the last few polygons' visibility graphs, so every stage that asks for
 free paths in the same centre space shares one.
 """
@@ -14,6 +20,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 
+import numba
 import numpy as np
 import shapely
 from scipy.sparse import csr_matrix
@@ -31,6 +38,82 @@ TOL = 8e-7
 CACHE_SIZE = 8
 #: Points whose vertex distances one free space remembers before forgetting all.
 MEMO_POINTS = 20_000
+#: A segment closer than this to an obstacle edge [m] goes to the exact test
+#: (more than :data:`TOL`, so a segment that leaves the hull within the
+#: buffer is never passed as visible by the screen).
+SCREEN_TOL = 4 * TOL
+
+
+@numba.njit(cache=True)
+def _seg_dist2(ax: float, ay: float, bx: float, by: float, cx: float, cy: float,
+               dx: float, dy: float) -> float:
+    """Squared distance between the segments a-b and c-d (0 when they cross)."""
+    # Proper or touching crossing: orientations of each segment's ends about the other.
+    o1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    o2 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
+    o3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
+    o4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
+    if ((o1 > 0 and o2 < 0) or (o1 < 0 and o2 > 0)) and ((o3 > 0 and o4 < 0)
+                                                         or (o3 < 0 and o4 > 0)):
+        return 0.0
+    best = np.inf
+    for px, py, qx, qy, rx, ry in ((ax, ay, cx, cy, dx, dy), (bx, by, cx, cy, dx, dy),
+                                   (cx, cy, ax, ay, bx, by), (dx, dy, ax, ay, bx, by)):
+        ux, uy = rx - qx, ry - qy
+        L = ux * ux + uy * uy
+        t = 0.0 if L == 0.0 else ((px - qx) * ux + (py - qy) * uy) / L
+        t = min(1.0, max(0.0, t))
+        ex, ey = qx + t * ux - px, qy + t * uy - py
+        best = min(best, ex * ex + ey * ey)
+    return best
+
+
+@numba.njit(cache=True)
+def _near_obstacle(pts: np.ndarray, i: np.ndarray, j: np.ndarray, edges: np.ndarray,
+                   rings: np.ndarray, boxes: np.ndarray, tol: float) -> np.ndarray:
+    """For each pair (i, j), whether the segment comes within ``tol`` of an edge.
+
+    ``edges[rings[r]:rings[r + 1]]`` are ring ``r``'s edges, ``boxes[r]`` its
+    bounding box (x0, y0, x1, y1).
+    """
+    out = np.zeros(len(i), dtype=np.bool_)
+    tol2 = tol * tol
+    for k in range(len(i)):
+        ax, ay = pts[i[k], 0], pts[i[k], 1]
+        bx, by = pts[j[k], 0], pts[j[k], 1]
+        lox, hix = min(ax, bx) - tol, max(ax, bx) + tol
+        loy, hiy = min(ay, by) - tol, max(ay, by) + tol
+        for r in range(len(boxes)):
+            if boxes[r, 2] < lox or boxes[r, 0] > hix or boxes[r, 3] < loy or boxes[r, 1] > hiy:
+                continue
+            for e in range(rings[r], rings[r + 1]):
+                cx, cy, dx, dy = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+                if (max(cx, dx) < lox or min(cx, dx) > hix or max(cy, dy) < loy
+                        or min(cy, dy) > hiy):
+                    continue
+                if _seg_dist2(ax, ay, bx, by, cx, cy, dx, dy) <= tol2:
+                    out[k] = True
+                    break
+            if out[k]:
+                break
+    return out
+
+
+def _obstacles(polygon: Polygon | MultiPolygon) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rings of the polygon's convex hull less the polygon, for :func:`_near_obstacle`.
+
+    Returns (K, 4) edges (x0, y0, x1, y1) [m], the (R + 1,) ring offsets into
+    them and the (R, 4) ring bounding boxes [m].
+    """
+    rest = polygon.convex_hull.difference(polygon)
+    coords = [np.asarray(ring.coords, dtype=float) for part in shapely.get_parts(rest)
+              if isinstance(part, Polygon) and not part.is_empty
+              for ring in (part.exterior, *part.interiors)]
+    edges = [np.hstack([c[:-1], c[1:]]) for c in coords]
+    offsets = np.concatenate([[0], np.cumsum([len(e) for e in edges])]).astype(np.int64)
+    boxes = np.array([[*c.min(axis=0), *c.max(axis=0)] for c in coords],
+                     dtype=float).reshape(-1, 4)
+    return (np.vstack(edges) if edges else np.zeros((0, 4))), offsets, boxes
 
 
 class FreeSpace:
@@ -66,14 +149,7 @@ class FreeSpace:
         ok = shapely.covers(self.grown, shapely.linestrings(np.stack([v[i], v[j]], axis=1)))
         graph = csr_matrix((d[ok], (i[ok], j[ok])), shape=(n, n))
         self.dist, self.pred = shortest_path(graph, directed=False, return_predecessors=True)
-        # Bounding boxes of the holes when the outer ring is convex (the prefilter
-        # of :meth:`_visible`); None otherwise.
-        self.hole_boxes: np.ndarray | None = None
-        if isinstance(polygon, Polygon):
-            outer = Polygon(polygon.exterior)
-            if outer.equals(outer.convex_hull):
-                self.hole_boxes = np.array([Polygon(r).bounds for r in polygon.interiors],
-                                           dtype=float).reshape(-1, 4)
+        self.obstacles = _obstacles(polygon)
         self._memo: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
 
     @classmethod
@@ -168,26 +244,15 @@ class FreeSpace:
                  j: np.ndarray) -> np.ndarray:
         """For each pair (i, j), whether the two points see each other.
 
-        With a convex outer ring only a segment whose bounding box meets a
-        hole's (or with an end outside the polygon) can be blocked: the
-        exact test runs on those alone.
+        A segment with both ends in the polygon and clear of every obstacle
+        edge by :data:`SCREEN_TOL` lies in the convex hull and outside every
+        obstacle, so in the polygon: the exact test runs on the others alone.
         """
         seen = np.ones(len(i), dtype=bool)
-        if self.hole_boxes is None:
-            todo = np.arange(len(i))
-        else:
-            inside = shapely.contains_xy(self.grown, pts[:, 0], pts[:, 1])
-            lo = np.minimum(pts[i], pts[j])
-            hi = np.maximum(pts[i], pts[j])
-            hb = self.hole_boxes
-            meets = np.zeros(len(i), dtype=bool)
-            for start in range(0, len(hb), 64):
-                b = hb[start:start + 64]
-                meets |= np.any((lo[:, None, 0] <= b[None, :, 2])
-                                & (hi[:, None, 0] >= b[None, :, 0])
-                                & (lo[:, None, 1] <= b[None, :, 3])
-                                & (hi[:, None, 1] >= b[None, :, 1]), axis=1)
-            todo = np.flatnonzero(meets | ~inside[i] | ~inside[j])
+        inside = shapely.contains_xy(self.grown, pts[:, 0], pts[:, 1])
+        near = _near_obstacle(np.ascontiguousarray(pts), i.astype(np.int64),
+                              j.astype(np.int64), *self.obstacles, SCREEN_TOL)
+        todo = np.flatnonzero(near | ~inside[i] | ~inside[j])
         if len(todo):
             segs = shapely.linestrings(np.stack([pts[i[todo]], pts[j[todo]]], axis=1))
             seen[todo] = shapely.covers(self.grown, segs)

@@ -3,7 +3,9 @@
 Every piece can be driven either way; ``D`` prices the move between two piece
 ends.  The kernels are numba-compiled: :func:`order_ends` tries the given
 order and several nearest-neighbour chains, improves each by 2-opt and or-opt
-of runs of up to :data:`OR_OPT_MAX` pieces, and keeps the shortest.  Used by
+of runs of up to :data:`OR_OPT_MAX` pieces, and keeps the shortest.  Beyond
+:data:`FULL_SEARCH_MAX` pieces both moves search neighbour lists (each end's
+:data:`NEIGHBOURS` nearest piece ends) instead of every position.  Used by
 the lawnmower (:mod:`doublecover.routing.lawnmower`) to order a strip's
 pieces and by the polish (:mod:`doublecover.routing.polish`) to reorder each
 robot's path after the split.
@@ -22,6 +24,12 @@ MAX_PASSES = 200
 OR_OPT_MAX = 3
 #: Pieces the nearest-neighbour starts of the order search begin from.
 NN_STARTS = 6
+#: Up to this many pieces 2-opt and or-opt try every move; beyond it only the
+#: moves that create a link to one of an end's :data:`NEIGHBOURS` nearest
+#: piece ends (neighbour lists: O(n K) per pass instead of O(n^2)).
+FULL_SEARCH_MAX = 300
+#: Nearest piece ends each end's neighbour list holds.
+NEIGHBOURS = 10
 
 
 def _tour_cost(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> float:
@@ -123,12 +131,157 @@ def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int) 
     return improved
 
 
-def _improve(D: np.ndarray, order: np.ndarray, orient: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray]:
+@numba.njit(cache=True)
+def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
+                  near: np.ndarray) -> bool:
+    """:func:`_two_opt` over the runs [i, j] whose reversal links an end to a listed neighbour.
+
+    ``near[e]`` lists the nearest piece ends of end ``e``; the candidate j
+    for each i are those that put a neighbour of the end before position i
+    (or of the entry of piece i) next to it.
+    """
+    n = len(order)
+    pos = np.empty(n, dtype=np.int64)
+    for t in range(n):
+        pos[order[t]] = t
+    improved = False
+    for i in range(n):
+        si = 2 * order[i] + orient[i]
+        le = 2 * order[i - 1] + 1 - orient[i - 1] if i > 0 else -1
+        best, best_j = -1e-9, -1
+        for side in range(2):
+            if side == 0 and i == 0:
+                continue
+            src = le if side == 0 else si
+            for c in range(near.shape[1]):
+                e = near[src, c]
+                t = pos[e // 2]
+                is_exit = (e % 2) != orient[t]
+                if side == 0:
+                    if not is_exit or t < i:
+                        continue
+                    j = t
+                else:
+                    if is_exit or t - 1 < i:
+                        continue
+                    j = t - 1
+                ej = 2 * order[j] + 1 - orient[j]
+                d = 0.0
+                if i > 0:
+                    d += D[le, ej] - D[le, si]
+                if j < n - 1:
+                    sn = 2 * order[j + 1] + orient[j + 1]
+                    d += D[si, sn] - D[ej, sn]
+                if d < best:
+                    best, best_j = d, j
+        if best_j >= 0:
+            a, b = i, best_j
+            while a < b:
+                order[a], order[b] = order[b], order[a]
+                orient[a], orient[b] = orient[b], orient[a]
+                a += 1
+                b -= 1
+            for k in range(i, best_j + 1):
+                orient[k] = 1 - orient[k]
+                pos[order[k]] = k
+            improved = True
+    return improved
+
+
+@numba.njit(cache=True)
+def _or_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int,
+                 near: np.ndarray) -> bool:
+    """:func:`_or_opt` over the slots next to a listed neighbour of the run's ends."""
+    n = len(order)
+    pos = np.empty(n, dtype=np.int64)
+    for t in range(n):
+        pos[order[t]] = t
+    improved = False
+    new_order = np.empty_like(order)
+    new_orient = np.empty_like(orient)
+    for length in range(1, min(max_run, n - 1) + 1):
+        for i in range(n - length + 1):
+            last = i + length - 1
+            s_first = 2 * order[i] + orient[i]
+            e_last = 2 * order[last] + 1 - orient[last]
+            gain = 0.0
+            if i > 0:
+                gain += D[2 * order[i - 1] + 1 - orient[i - 1], s_first]
+            if last < n - 1:
+                gain += D[e_last, 2 * order[last + 1] + orient[last + 1]]
+            if i > 0 and last < n - 1:
+                gain -= D[2 * order[i - 1] + 1 - orient[i - 1],
+                          2 * order[last + 1] + orient[last + 1]]
+            best, best_p, best_rev = -1e-9, -2, False
+            for src_k in range(2):
+                src = s_first if src_k == 0 else e_last
+                for c in range(near.shape[1]):
+                    e = near[src, c]
+                    t = pos[e // 2]
+                    p = t if (e % 2) != orient[t] else t - 1
+                    if i - 1 <= p <= last:
+                        continue
+                    pe = 2 * order[p] + 1 - orient[p] if p >= 0 else -1
+                    ns = 2 * order[p + 1] + orient[p + 1] if p + 1 < n else -1
+                    base = D[pe, ns] if (pe >= 0 and ns >= 0) else 0.0
+                    for rev in (False, True):
+                        first, final = (e_last, s_first) if rev else (s_first, e_last)
+                        add = -base
+                        if pe >= 0:
+                            add += D[pe, first]
+                        if ns >= 0:
+                            add += D[final, ns]
+                        if add - gain < best:
+                            best, best_p, best_rev = add - gain, p, rev
+            if best_p == -2:
+                continue
+            t = 0
+            for q in range(-1, n):
+                if i <= q <= last:
+                    continue
+                if q >= 0:
+                    new_order[t] = order[q]
+                    new_orient[t] = orient[q]
+                    t += 1
+                if q == best_p:
+                    for m in range(length):
+                        src = last - m if best_rev else i + m
+                        new_order[t] = order[src]
+                        new_orient[t] = 1 - orient[src] if best_rev else orient[src]
+                        t += 1
+            order[:] = new_order
+            orient[:] = new_orient
+            for k in range(n):
+                pos[order[k]] = k
+            improved = True
+    return improved
+
+
+def _neighbours(D: np.ndarray) -> np.ndarray:
+    """(2P, K) the K nearest ends of other pieces for each piece end, nearest first."""
+    m = D.shape[0]
+    k = min(NEIGHBOURS, m - 2)
+    W = D.astype(float, copy=True)
+    ends = np.arange(m)
+    W[ends, ends] = np.inf
+    W[ends, ends ^ 1] = np.inf
+    idx = np.argpartition(W, k - 1, axis=1)[:, :k]
+    rows = np.take_along_axis(W, idx, axis=1)
+    return np.take_along_axis(idx, np.argsort(rows, axis=1, kind="stable"), axis=1).astype(
+        np.int64)
+
+
+def _improve(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
+             near: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """2-opt and or-opt to a local optimum; with ``near``, over neighbour lists only."""
     order, orient = order.astype(np.int64), orient.astype(np.int64)
     for _ in range(MAX_PASSES):
-        moved = _two_opt(D, order, orient)
-        moved = _or_opt(D, order, orient, OR_OPT_MAX) or moved
+        if near is None:
+            moved = _two_opt(D, order, orient)
+            moved = _or_opt(D, order, orient, OR_OPT_MAX) or moved
+        else:
+            moved = _two_opt_near(D, order, orient, near)
+            moved = _or_opt_near(D, order, orient, OR_OPT_MAX, near) or moved
         if not moved:
             break
     return order, orient
@@ -169,8 +322,12 @@ def _nearest_neighbour(D: np.ndarray, first: int, flip: int) -> tuple[np.ndarray
 
 def improve_order(D: np.ndarray, order: np.ndarray, reverse: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """2-opt and or-opt from a given open path (order, reverse) until neither helps."""
-    return _improve(D, np.asarray(order), np.asarray(reverse))
+    """2-opt and or-opt from a given open path (order, reverse) until neither helps.
+
+    Beyond :data:`FULL_SEARCH_MAX` pieces over neighbour lists (:data:`NEIGHBOURS`).
+    """
+    near = _neighbours(D) if D.shape[0] // 2 > FULL_SEARCH_MAX else None
+    return _improve(D, np.asarray(order), np.asarray(reverse), near)
 
 
 def order_ends(D: np.ndarray, *, keep_first: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -207,9 +364,10 @@ def order_ends(D: np.ndarray, *, keep_first: bool = False) -> tuple[np.ndarray, 
     if not keep_first:
         firsts = np.unique(np.linspace(0, n - 1, min(n, NN_STARTS)).round().astype(np.int64))
         starts += [_nearest_neighbour(D, int(f), o) for f in firsts for o in (0, 1)]
+    near = _neighbours(D) if n > FULL_SEARCH_MAX else None
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     for order, orient in starts:
-        order, orient = _improve(D, order, orient)
+        order, orient = _improve(D, order, orient, near)
         cost = _tour_cost(D, order, orient)
         if best is None or cost < best[0] - 1e-12:
             best = (cost, order, orient)
