@@ -398,6 +398,25 @@ def _tour_name(i: int) -> str:
     return "scc tour" if i < 0 else f"tour {i}"
 
 
+def _ranked_tours(problem: PlanningProblem, rng: np.random.Generator,
+                  restrict_to_bounded: bool, search: dict[str, Any]) -> tuple[Any, ...]:
+    """HCMR's candidate tours, their Morse reports, the bounded ones and the
+    pool to allocate (bounded ones if asked and any, shortest single-robot
+    realisation first)."""
+    from doublecover.routing.morse import MorseModel, morse_report
+
+    model = MorseModel(problem)
+    cands = hcmr_tours(problem, rng=rng, continuity=model.continuous, **search)
+    tours = list(cands.tours)
+    ev = TourCoster(problem).evaluate(tours)
+    reports = [morse_report(problem, t, model=model, connection_length=float(c))
+               for t, c in zip(tours, ev["connection"], strict=True)]
+    bounded = [i for i, r in enumerate(reports) if r.bounded]
+    pool = bounded if (bounded and restrict_to_bounded) else list(range(len(tours)))
+    pool.sort(key=lambda i: (float(ev["single"][i]), i))
+    return model, cands, tours, reports, bounded, pool
+
+
 def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
               max_allocations: int = 8, restrict_to_bounded: bool = True,
               merge_cells: bool = True, include_scc_tour: bool = True,
@@ -437,18 +456,11 @@ def plan_hcmr(problem: PlanningProblem, rng: np.random.Generator, *,
         ``chosen_scc_tour``, ``chosen_baseline`` (whose plan won, or None)
         and the search statistics.
     """
-    from doublecover.routing.morse import MorseModel, morse_report
+    from doublecover.routing.morse import morse_report
 
     rng0 = copy.deepcopy(rng)  # the baselines' seed state, before the search draws from it
-    model = MorseModel(problem)
-    cands = hcmr_tours(problem, rng=rng, continuity=model.continuous, **search)
-    tours = list(cands.tours)
-    ev = TourCoster(problem).evaluate(tours)
-    reports = [morse_report(problem, t, model=model, connection_length=float(c))
-               for t, c in zip(tours, ev["connection"], strict=True)]
-    bounded = [i for i, r in enumerate(reports) if r.bounded]
-    pool = bounded if (bounded and restrict_to_bounded) else list(range(len(tours)))
-    pool.sort(key=lambda i: (float(ev["single"][i]), i))
+    model, cands, tours, reports, bounded, pool = _ranked_tours(
+        problem, rng, restrict_to_bounded, search)
     scc = tuple(scc_tour(problem.graphs.sim))
     i, allocs = _allocations(problem, [tours[k] for k in pool[:max_allocations]],
                              pool[:max_allocations], scc if include_scc_tour else None,
