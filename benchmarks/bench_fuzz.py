@@ -824,16 +824,21 @@ def report(results: list[Run], maps: list[tuple[str, int]], args, wall: float,
 
 
 def _unfinished(results: list[Run], maps: list[tuple[str, int]]) -> str:
+    """Maps not fully planned: those begun, one by one; those never begun, counted per family."""
     done = collections.Counter((r.family, r.seed) for r in results)
-    left = []
+    partial, untouched = [], collections.Counter()
     for fam, seed in maps:
+        if done[(fam, seed)] == 0:
+            untouched[fam] += 1
+            continue
         try:
             want = len(planners_for(make_map(fam, seed).n_robots))
         except Exception:  # noqa: BLE001 - counted as a make_map error already
             want = 1
         if done[(fam, seed)] < want:
-            left.append(f"{fam} {seed} ({done[(fam, seed)]} of {want} runs)")
-    return ", ".join(left) or "none"
+            partial.append(f"{fam} {seed} ({done[(fam, seed)]} of {want} runs)")
+    parts = partial + [f"{fam}: {k} maps not begun" for fam, k in sorted(untouched.items())]
+    return ", ".join(parts) or "none"
 
 
 def _kind(message: str) -> str:
