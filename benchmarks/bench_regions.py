@@ -70,10 +70,14 @@ def one_run(k: int, n: int, mode: str, planner: str, jobs: int, regions: str,
     elif mode == "regions":
         p = plan_regions(sc, planner=planner, seed=0, regions=regions, runner=runner, **work)
     else:
+        import dask
         from distributed import LocalCluster
 
-        with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster:
+        # Dask's statistical profiler samples every worker thread's stack each
+        # 10 ms: 15-25 % of the workers' CPU on region planning (README).
+        with dask.config.set({"distributed.worker.profile.enabled": False}), \
+                LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                             dashboard_address=None) as cluster:
             p = plan_regions(sc, planner=planner, seed=0, regions=regions,
                              scheduler=cluster.scheduler_address, **work)
     wall = time.perf_counter() - t0
