@@ -28,6 +28,7 @@ from scipy.sparse.csgraph import shortest_path
 from shapely.geometry import LineString, MultiPolygon, Polygon
 
 from doublecover.errors import InfeasiblePlanError
+from doublecover.geometry import distance_matrix
 
 #: Tolerance [m] within which a segment counts as inside the polygon: the
 #: Reeb vertices of A_w are snapped to a 1e-6 m grid, so a critical point on
@@ -223,7 +224,7 @@ class FreeSpace:
         """
         pts = np.asarray(pts, dtype=float).reshape(-1, 2)
         m = len(pts)
-        out = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+        out = distance_matrix(pts)
         if m < 2 or self.convex:
             return out
         keys = [(float(x), float(y)) for x, y in pts]

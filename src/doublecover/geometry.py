@@ -1,4 +1,4 @@
-"""Small geometric facts shared by the stages: buffer resolution, polyline length."""
+"""Small geometric facts shared by the stages: buffer resolution, polyline length, distances."""
 
 from __future__ import annotations
 
@@ -22,3 +22,22 @@ def polyline_length(xy: np.ndarray) -> float:
     if len(a) < 2:
         return 0.0
     return float(np.linalg.norm(np.diff(a, axis=0), axis=1).sum())
+
+
+def distance_matrix(p: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
+    """(M, K) Euclidean distances between the points ``p`` (M, 2) and ``q`` (K, 2) [m].
+
+    ``q`` defaults to ``p``.  Bit for bit ``np.linalg.norm(p[:, None] - q[None],
+    axis=2)`` (the same ``sqrt(dx * dx + dy * dy)``), about ten times faster:
+    numpy's reduction over an axis of length 2 is what costs.
+
+    Examples
+    --------
+    >>> distance_matrix(np.array([[0.0, 0.0], [3.0, 4.0]])).tolist()
+    [[0.0, 5.0], [5.0, 0.0]]
+    """
+    p = np.asarray(p, dtype=float)
+    q = p if q is None else np.asarray(q, dtype=float)
+    dx = p[:, None, 0] - q[None, :, 0]
+    dy = p[:, None, 1] - q[None, :, 1]
+    return np.sqrt(dx * dx + dy * dy)

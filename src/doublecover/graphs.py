@@ -55,6 +55,7 @@ from doublecover.cracks.graph import CrackGraph
 from doublecover.decomposition import Decomposition
 from doublecover.errors import InfeasiblePlanError
 from doublecover.freespace import FreeSpace
+from doublecover.geometry import distance_matrix
 
 CELL, CRACK, LINK, TRANSIT = "cell", "crack", "link", "transit"
 
@@ -215,7 +216,7 @@ def _links(decomposition: Decomposition, crack_graph: CrackGraph, *, r: float
         near = np.flatnonzero(shapely.distance(reeb_pts, lines) <= r + tol)
         vm_xy = crack_graph.nodes[vm]
         if len(near) == 0:
-            dd = np.linalg.norm(vm_xy[:, None, :] - reeb[None, :, :], axis=2)
+            dd = distance_matrix(vm_xy, reeb)
             a, b = np.unravel_index(int(np.argmin(dd)), dd.shape)
             best[vm[int(a)]] = (float(dd[a, b]), int(b))
             continue

@@ -13,6 +13,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString
 
+from doublecover.geometry import distance_matrix
 from doublecover.schedule import schedule_safety_distance, timed_conflicts
 from doublecover.trajectory import Mode, Plan, RobotPath
 
@@ -73,7 +74,7 @@ def depot_reach(depots: np.ndarray | None, *, returns: bool, workspace: shapely.
     def farthest(pts: np.ndarray, radius: float) -> float:
         if len(pts) == 0:
             return 0.0
-        near = np.linalg.norm(pts[:, None, :] - d[None, :, :], axis=2).min(axis=1)
+        near = distance_matrix(pts, d).min(axis=1)
         return float(max(0.0, near.max() - radius))
 
     reach = max(farthest(site, r), farthest(crack, a))

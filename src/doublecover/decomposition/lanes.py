@@ -29,7 +29,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 
-from doublecover.geometry import QUAD_SEGS
+from doublecover.geometry import QUAD_SEGS, distance_matrix
 
 #: Default lane half-spacing as a fraction of r (h_max = 0.95 r).
 H_MAX_FRACTION = 0.95
@@ -453,7 +453,7 @@ def _layout_score(lane_sets: Sequence[Lanes]) -> float:
     if len(lanes) > SCORE_ORDER_MAX:
         return _sweep_moves(lanes) + sum(lane_length(ln) for ln in lanes)
     ends = np.array([p for ln in lanes for p in (ln[0], ln[1])])
-    D = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
+    D = distance_matrix(ends)
     order, rev = order_ends(D)
     st = np.where(rev[:, None] == 1, ends[2 * order + 1], ends[2 * order])
     en = np.where(rev[:, None] == 1, ends[2 * order], ends[2 * order + 1])

@@ -27,6 +27,7 @@ import numba
 import numpy as np
 from shapely.geometry import Polygon
 
+from doublecover.geometry import distance_matrix
 from doublecover.graphs import free_path
 from doublecover.routing.chain import CONNECTION, HOP, Chain, Variant
 from doublecover.routing.ordering import improve_order, order_ends
@@ -166,11 +167,13 @@ def _best_reversal(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
         src = np.repeat(np.arange(m), [len(h) for h in hits])
         pairs.append(np.column_stack([src, np.concatenate(hits).astype(np.int64)]))
     ij = np.vstack(pairs)
-    ij = np.unique(np.sort(ij, axis=1), axis=0)
-    ij = ij[(ij[:, 0] < ij[:, 1]) & (ij[:, 1] < m - 1)]
-    if len(ij) == 0:
+    # Unordered pairs, each once, sorted by (i, j): as one int64 key i m + j.
+    key = np.unique(ij.min(axis=1) * m + ij.max(axis=1))
+    i, j = key // m, key % m
+    keep = (i < j) & (j < m - 1)
+    i, j = i[keep], j[keep]
+    if len(i) == 0:
         return np.inf, -1, -1
-    i, j = ij[:, 0], ij[:, 1]
     delta = (np.linalg.norm(e[i] - e[j], axis=1) + np.linalg.norm(s_next[i] - s_next[j], axis=1)
              - old[i] - old[j])
     best = int(np.argmin(delta))  # ij is sorted by (i, j): the first least is the dense one's
@@ -190,8 +193,7 @@ def _dense_reversal(s_next: np.ndarray, e: np.ndarray, old: np.ndarray, m: int
     cols = np.arange(m)
     for lo in range(0, max(m - 2, 0), TWO_OPT_BLOCK):
         rows = np.arange(lo, min(lo + TWO_OPT_BLOCK, m - 2))
-        delta = (np.linalg.norm(e[rows, None, :] - e[None, :, :], axis=2)
-                 + np.linalg.norm(s_next[rows, None, :] - s_next[None, :, :], axis=2)
+        delta = (distance_matrix(e[rows], e) + distance_matrix(s_next[rows], s_next)
                  - old[rows, None] - old[None, :])
         # Valid pairs: i < j < m - 1.
         delta[(cols[None, :] <= rows[:, None]) | (cols[None, :] >= m - 1)] = np.inf
@@ -262,7 +264,7 @@ def _sweep_start(chain: Chain, s: np.ndarray, e: np.ndarray) -> tuple[list[int],
 def _end_distances(works: Sequence[Segment]) -> np.ndarray:
     """(2n, 2n) straight distances between work ends: work i starts at 2 i, ends at 2 i + 1."""
     ends = np.array([p for w in works for p in (w.xy[0], w.xy[-1])])
-    return np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=2)
+    return distance_matrix(ends)
 
 
 def new_joint(a: Segment, b: Segment, workspace: Polygon | None) -> tuple[Segment, str]:

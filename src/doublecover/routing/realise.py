@@ -32,6 +32,7 @@ from doublecover.decomposition import (
     footprint,
     sweeps,
 )
+from doublecover.geometry import distance_matrix
 from doublecover.graphs import CELL, CRACK, TRANSIT, free_path
 from doublecover.routing.chain import (
     CONNECTION,
@@ -348,7 +349,7 @@ def _best_variants(items: list[list[_Variant]]) -> list[int]:
         cost[s0] = inner[0][s0]
         back: list[np.ndarray] = []
         for k in range(1, m):
-            d = np.linalg.norm(ends[k - 1][:, None, :] - starts[k][None, :, :], axis=2)
+            d = distance_matrix(ends[k - 1], starts[k])
             tot = cost[:, None] + d + inner[k][None, :]
             back.append(np.argmin(tot, axis=0))
             cost = tot[back[-1], np.arange(tot.shape[1])]

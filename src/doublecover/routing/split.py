@@ -29,6 +29,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from shapely.geometry import Polygon
 
+from doublecover.geometry import distance_matrix
 from doublecover.graphs import free_path
 from doublecover.routing.realise import CONNECTION, Chain
 from doublecover.scenario import RobotParams
@@ -452,8 +453,8 @@ def depot_assignment(depots: np.ndarray, firsts: list[np.ndarray | None],
     busy = np.array([f is not None for f in firsts])
     F = np.array([f if f is not None else np.zeros(2) for f in firsts], float).reshape(-1, 2)
     L = np.array([q if q is not None else np.zeros(2) for q in lasts], float).reshape(-1, 2)
-    d_first = np.linalg.norm(depots[:, None, :] - F[None, :, :], axis=2)
-    d_last = np.linalg.norm(depots[:, None, :] - L[None, :, :], axis=2)
+    d_first = distance_matrix(depots, F)
+    d_last = distance_matrix(depots, L)
     forward = d_first + (d_last if returns else 0.0)
     backward = d_last + (d_first if returns else 0.0)
     reverse = backward < forward - 1e-12

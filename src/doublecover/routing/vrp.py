@@ -29,6 +29,7 @@ import shapely
 from scipy.optimize import linear_sum_assignment
 from shapely.geometry import Polygon
 
+from doublecover.geometry import distance_matrix
 from doublecover.graphs import free_path, polyline_length
 from doublecover.routing.chain import CONNECTION, Chain
 from doublecover.routing.ordering import order_ends
@@ -76,7 +77,7 @@ class FreeMoves:
     def matrix(self, pts: np.ndarray, dst: np.ndarray | None = None) -> np.ndarray:
         """Move lengths from every point of ``pts`` to every point of ``dst`` (default pts) [m]."""
         dst = pts if dst is None else dst
-        D = np.linalg.norm(pts[:, None, :] - dst[None, :, :], axis=2)
+        D = distance_matrix(pts, dst)
         if self.convex or len(pts) == 0 or len(dst) == 0:
             return D
         i, j = np.nonzero(D > 0)

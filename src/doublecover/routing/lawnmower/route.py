@@ -17,6 +17,7 @@ from shapely.geometry import Polygon
 
 from doublecover.decomposition import H_MAX_FRACTION
 from doublecover.freespace import FreeSpace
+from doublecover.geometry import distance_matrix
 from doublecover.graphs import free_path, polyline_length
 from doublecover.routing import PlanningProblem
 from doublecover.routing.baselines import vertical_strip
@@ -83,7 +84,7 @@ class _Moves:
 
     def matrix(self, pts: np.ndarray) -> np.ndarray:
         if self.convex or len(pts) < 2:
-            return np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+            return distance_matrix(pts)
         # Free-path lengths in one batch through the cached visibility graph.
         return FreeSpace.of(self.workspace).distances(pts)
 
