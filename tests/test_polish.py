@@ -1,4 +1,5 @@
-"""The polish's neighbour-restricted 2-opt picks the same move as the dense matrix."""
+"""The polish's kernels make the moves the numpy matrices price; the ordering's
+neighbour-list search keeps its invariants."""
 
 from __future__ import annotations
 
@@ -10,29 +11,29 @@ from hypothesis import strategies as st
 import doublecover.routing.polish as polish
 
 
-def _dense(s: np.ndarray, e: np.ndarray, monkeypatch: pytest.MonkeyPatch):
-    with monkeypatch.context() as mp:
-        mp.setattr(polish, "TWO_OPT_DENSE_MAX", 10**9)
-        return polish._best_reversal(s, e)
-
-
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), m=st.integers(polish.TWO_OPT_DENSE_MAX + 1, 420),
-       lattice=st.booleans())
-def test_neighbour_two_opt_move_equals_the_dense_one(seed, m, lattice) -> None:
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), m=st.integers(0, 420), lattice=st.booleans())
+def test_two_opt_move_is_the_numpy_matrix_argmin(seed, m, lattice) -> None:
+    """The 2-opt kernel returns the numpy delta matrix's first least pair and its
+    value bit for bit (the moves the polish made before the kernel)."""
     rng = np.random.default_rng(seed)
     s = rng.uniform(0, 10, (m, 2))
     e = s + rng.normal(0, 0.4, (m, 2))
     if lattice:  # ties between moves
         s, e = np.round(s), np.round(e)
-    with pytest.MonkeyPatch.context() as mp:
-        dense = _dense(s, e, mp)
-    sparse = polish._best_reversal(s, e)
-    if dense[0] < -1e-9:  # an improving move: the same one
-        assert sparse[1:] == dense[1:]
-        assert sparse[0] == pytest.approx(dense[0], abs=1e-12)
-    else:
-        assert not sparse[0] < -1e-9
+    got = polish._best_reversal(s, e)
+    if m < 3:
+        assert got == (np.inf, -1, -1)
+        return
+    s_next = np.roll(s, -1, axis=0)
+    old = np.linalg.norm(e - s_next, axis=1)
+    delta = (np.linalg.norm(e[:, None] - e[None], axis=2)
+             + np.linalg.norm(s_next[:, None] - s_next[None], axis=2)
+             - old[:, None] - old[None, :])
+    i, j = np.indices(delta.shape)
+    delta[(j <= i) | (j >= m - 1)] = np.inf
+    bi, bj = np.unravel_index(int(np.argmin(delta)), delta.shape)
+    assert got == (delta[bi, bj], bi, bj)
 
 
 @settings(max_examples=200, deadline=None)

@@ -132,76 +132,41 @@ def _reverse_variant(cands: list[Variant], v: int) -> int:
     return v
 
 
-#: Above this many items a 2-opt move is searched among neighbour pairs (same result).
-TWO_OPT_DENSE_MAX = 200
-
-
 def _best_reversal(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
     """The 2-opt move (delta, i, j) of least delta: reverse positions i+1 .. j, i < j < m - 1.
 
     ``delta[i, j] = |e_i - e_j| + |s_{i+1} - s_{j+1}| - old_i - old_j`` with
-    ``old_i = |e_i - s_{i+1}|``; ties go to the least (i, j).  Only a
-    negative delta matters to the caller, and it needs ``|e_i - e_j| < old_i``
-    or ``|s_{i+1} - s_{j+1}| < old_j``: above :data:`TWO_OPT_DENSE_MAX` items
-    just those pairs are priced (KD-tree ball queries) when they are few
-    (short joints, the usual case), otherwise the matrix is priced in row
-    blocks; either way O(m) memory per move and the same answer.
-    Returns ``(inf, -1, -1)`` when no pair is priced.
+    ``old_i = |e_i - s_{i+1}|``; ties go to the least (i, j).  Every pair is
+    priced by :func:`_reversal_kernel` (O(m^2) time, O(m) memory).
+    Returns ``(inf, -1, -1)`` when there is no pair (m < 3).
     """
-    m = len(s)
     s_next = np.roll(s, -1, axis=0)
     old = np.linalg.norm(e - s_next, axis=1)
-    if m <= TWO_OPT_DENSE_MAX:
-        return _dense_reversal(s_next, e, old, m)
-    from scipy.spatial import cKDTree
-
-    radius = old + 1e-9
-    trees = [cKDTree(e), cKDTree(s_next)]
-    counts = sum(int(t.query_ball_point(t.data, radius, return_length=True).sum())
-                 for t in trees)
-    if counts > BALL_PAIRS_PER_ITEM * m:  # long joints: the balls hold most items
-        return _dense_reversal(s_next, e, old, m)
-    pairs = []
-    for t in trees:
-        hits = t.query_ball_point(t.data, radius)
-        src = np.repeat(np.arange(m), [len(h) for h in hits])
-        pairs.append(np.column_stack([src, np.concatenate(hits).astype(np.int64)]))
-    ij = np.vstack(pairs)
-    # Unordered pairs, each once, sorted by (i, j): as one int64 key i m + j.
-    key = np.unique(ij.min(axis=1) * m + ij.max(axis=1))
-    i, j = key // m, key % m
-    keep = (i < j) & (j < m - 1)
-    i, j = i[keep], j[keep]
-    if len(i) == 0:
-        return np.inf, -1, -1
-    delta = (np.linalg.norm(e[i] - e[j], axis=1) + np.linalg.norm(s_next[i] - s_next[j], axis=1)
-             - old[i] - old[j])
-    best = int(np.argmin(delta))  # ij is sorted by (i, j): the first least is the dense one's
-    return float(delta[best]), int(i[best]), int(j[best])
+    return _reversal_kernel(np.ascontiguousarray(s_next, dtype=float),
+                            np.ascontiguousarray(e, dtype=float), old)
 
 
-#: Ball pairs per item above which the 2-opt prices the dense matrix (in row blocks) instead.
-BALL_PAIRS_PER_ITEM = 48
-#: Rows of the 2-opt matrix priced at once (bounds its memory to O(rows x m)).
-TWO_OPT_BLOCK = 256
+@numba.njit(cache=True)
+def _reversal_kernel(s_next: np.ndarray, e: np.ndarray, old: np.ndarray
+                     ) -> tuple[float, int, int]:
+    """:func:`_best_reversal` over every pair i < j < m - 1, row-major, the first least.
 
-
-def _dense_reversal(s_next: np.ndarray, e: np.ndarray, old: np.ndarray, m: int
-                    ) -> tuple[float, int, int]:
-    """:func:`_best_reversal` over every pair, ``TWO_OPT_BLOCK`` rows at a time."""
-    best: tuple[float, int, int] = (np.inf, -1, -1)
-    cols = np.arange(m)
-    for lo in range(0, max(m - 2, 0), TWO_OPT_BLOCK):
-        rows = np.arange(lo, min(lo + TWO_OPT_BLOCK, m - 2))
-        delta = (distance_matrix(e[rows], e) + distance_matrix(s_next[rows], s_next)
-                 - old[rows, None] - old[None, :])
-        # Valid pairs: i < j < m - 1.
-        delta[(cols[None, :] <= rows[:, None]) | (cols[None, :] >= m - 1)] = np.inf
-        k = int(np.argmin(delta))
-        r, c = divmod(k, m)
-        if delta[r, c] < best[0]:
-            best = (float(delta[r, c]), int(rows[r]), int(c))
-    return best
+    Rounds as the numpy matrix ``norm(e_i - e_j) + norm(s_i - s_j) - old_i -
+    old_j`` (``sqrt(dx * dx + dy * dy)``, then left to right), so the same move.
+    """
+    m = e.shape[0]
+    best, bi, bj = np.inf, -1, -1
+    for i in range(m - 2):
+        ex, ey, sx, sy, oi = e[i, 0], e[i, 1], s_next[i, 0], s_next[i, 1], old[i]
+        for j in range(i + 1, m - 1):
+            dx, dy = ex - e[j, 0], ey - e[j, 1]
+            a = np.sqrt(dx * dx + dy * dy)
+            dx, dy = sx - s_next[j, 0], sy - s_next[j, 1]
+            b = np.sqrt(dx * dx + dy * dy)
+            d = a + b - oi - old[j]
+            if d < best:
+                best, bi, bj = d, i, j
+    return best, bi, bj
 
 
 def _two_opt(order: list[int], var: list[int], items: list[list[Variant]],
