@@ -137,22 +137,14 @@ def region_seed(seed: int, index: int) -> int:
 
 def run_tasks(tasks: Sequence[RegionTask], *, jobs: int | None = None,
               scheduler: str | None = None) -> list[RegionResult]:
-    """Plan ``tasks`` here (``jobs`` 1), on local processes or a Dask cluster, in task order.
-
-    On Dask each result is fetched as soon as it is ready and its future
-    released, so the workers do not hold every region's plan until the last
-    one is done (which grew their heaps, and the garbage collector's work,
-    with the number of regions).
-    """
+    """Plan ``tasks`` here (``jobs`` 1), on local processes or a Dask cluster, in task order."""
     if scheduler is not None:
-        from distributed import Client, as_completed
+        from distributed import Client
 
         client = Client(scheduler)
         try:
-            results = []
-            for future in as_completed(client.map(plan_region, list(tasks), pure=False)):
-                results.append(future.result())
-                future.release()
+            futures = client.map(plan_region, list(tasks), pure=False)
+            results = client.gather(futures)
         finally:
             client.close()
     else:
