@@ -21,7 +21,7 @@ import networkx as nx
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 from shapely.geometry import LineString, Point, Polygon, box
@@ -171,8 +171,7 @@ def test_visibility_screen_agrees_with_the_exact_test(sc: Scenario, cut: str, se
         notch = (box(minx + 0.5 * w, miny + 0.5 * h, maxx + 1, maxy + 1) if cut == "L"
                  else box(minx + 0.4 * w, miny + 0.3 * h, minx + 0.6 * w, maxy + 1))
         F = F.difference(notch)
-        if F.is_empty or not isinstance(F, Polygon):
-            return
+        assume(isinstance(F, Polygon) and not F.is_empty)  # the cut kept one piece
     fs = FreeSpace(F)
     rng = np.random.default_rng(seed)
     inner = rng.uniform([minx, miny], [maxx, maxy], (60, 2))

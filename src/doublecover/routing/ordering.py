@@ -38,6 +38,78 @@ def _tour_cost(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> float:
 
 
 @numba.njit(cache=True)
+def _reverse(order: np.ndarray, orient: np.ndarray, i: int, j: int) -> None:
+    """Reverse positions i .. j in place, each piece then driven the other way."""
+    a, b = i, j
+    while a < b:
+        order[a], order[b] = order[b], order[a]
+        orient[a], orient[b] = orient[b], orient[a]
+        a += 1
+        b -= 1
+    for k in range(i, j + 1):
+        orient[k] = 1 - orient[k]
+
+
+@numba.njit(cache=True)
+def _run_gain(D: np.ndarray, order: np.ndarray, orient: np.ndarray, i: int, last: int) -> float:
+    """Length saved by taking the run at positions i .. last out (its neighbours joined)."""
+    n = len(order)
+    s_first = 2 * order[i] + orient[i]
+    e_last = 2 * order[last] + 1 - orient[last]
+    gain = 0.0
+    if i > 0:
+        gain += D[2 * order[i - 1] + 1 - orient[i - 1], s_first]
+    if last < n - 1:
+        gain += D[e_last, 2 * order[last + 1] + orient[last + 1]]
+    if i > 0 and last < n - 1:
+        gain -= D[2 * order[i - 1] + 1 - orient[i - 1], 2 * order[last + 1] + orient[last + 1]]
+    return gain
+
+
+@numba.njit(cache=True)
+def _price_slot(D: np.ndarray, order: np.ndarray, orient: np.ndarray, p: int, s_first: int,
+                e_last: int, gain: float, best: float, best_p: int, best_rev: bool
+                ) -> tuple[float, int, bool]:
+    """The better of (best, best_p, best_rev) and the run put after position p, either way."""
+    n = len(order)
+    pe = 2 * order[p] + 1 - orient[p] if p >= 0 else -1
+    ns = 2 * order[p + 1] + orient[p + 1] if p + 1 < n else -1
+    base = D[pe, ns] if (pe >= 0 and ns >= 0) else 0.0
+    for rev in (False, True):
+        first, final = (e_last, s_first) if rev else (s_first, e_last)
+        add = -base
+        if pe >= 0:
+            add += D[pe, first]
+        if ns >= 0:
+            add += D[final, ns]
+        if add - gain < best:
+            best, best_p, best_rev = add - gain, p, rev
+    return best, best_p, best_rev
+
+
+@numba.njit(cache=True)
+def _move_run(order: np.ndarray, orient: np.ndarray, i: int, last: int, p: int, rev: bool,
+              new_order: np.ndarray, new_orient: np.ndarray) -> None:
+    """Move the run at positions i .. last after position p (reversed if ``rev``), in place."""
+    t = 0
+    for q in range(-1, len(order)):
+        if i <= q <= last:
+            continue
+        if q >= 0:
+            new_order[t] = order[q]
+            new_orient[t] = orient[q]
+            t += 1
+        if q == p:
+            for m in range(last - i + 1):
+                src = last - m if rev else i + m
+                new_order[t] = order[src]
+                new_orient[t] = 1 - orient[src] if rev else orient[src]
+                t += 1
+    order[:] = new_order
+    orient[:] = new_orient
+
+
+@numba.njit(cache=True)
 def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> bool:
     """For each i the best reversal of a run [i, j], applied in place; True if any."""
     n = len(order)
@@ -57,14 +129,7 @@ def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> bool:
             if d < best:
                 best, best_j = d, j
         if best_j >= 0:
-            a, b = i, best_j
-            while a < b:
-                order[a], order[b] = order[b], order[a]
-                orient[a], orient[b] = orient[b], orient[a]
-                a += 1
-                b -= 1
-            for k in range(i, best_j + 1):
-                orient[k] = 1 - orient[k]
+            _reverse(order, orient, i, best_j)
             improved = True
     return improved
 
@@ -85,48 +150,16 @@ def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int) 
             last = i + length - 1
             s_first = 2 * order[i] + orient[i]
             e_last = 2 * order[last] + 1 - orient[last]
-            gain = 0.0
-            if i > 0:
-                gain += D[2 * order[i - 1] + 1 - orient[i - 1], s_first]
-            if last < n - 1:
-                gain += D[e_last, 2 * order[last + 1] + orient[last + 1]]
-            if i > 0 and last < n - 1:
-                gain -= D[2 * order[i - 1] + 1 - orient[i - 1],
-                          2 * order[last + 1] + orient[last + 1]]
+            gain = _run_gain(D, order, orient, i, last)
             best, best_p, best_rev = -1e-9, -2, False
             for p in range(-1, n):
                 if i - 1 <= p <= last:
                     continue
-                pe = 2 * order[p] + 1 - orient[p] if p >= 0 else -1
-                ns = 2 * order[p + 1] + orient[p + 1] if p + 1 < n else -1
-                base = D[pe, ns] if (pe >= 0 and ns >= 0) else 0.0
-                for rev in (False, True):
-                    first, final = (e_last, s_first) if rev else (s_first, e_last)
-                    add = -base
-                    if pe >= 0:
-                        add += D[pe, first]
-                    if ns >= 0:
-                        add += D[final, ns]
-                    if add - gain < best:
-                        best, best_p, best_rev = add - gain, p, rev
+                best, best_p, best_rev = _price_slot(D, order, orient, p, s_first, e_last,
+                                                     gain, best, best_p, best_rev)
             if best_p == -2:
                 continue
-            t = 0
-            for q in range(-1, n):
-                if i <= q <= last:
-                    continue
-                if q >= 0:
-                    new_order[t] = order[q]
-                    new_orient[t] = orient[q]
-                    t += 1
-                if q == best_p:
-                    for m in range(length):
-                        src = last - m if best_rev else i + m
-                        new_order[t] = order[src]
-                        new_orient[t] = 1 - orient[src] if best_rev else orient[src]
-                        t += 1
-            order[:] = new_order
-            orient[:] = new_orient
+            _move_run(order, orient, i, last, best_p, best_rev, new_order, new_orient)
             improved = True
     return improved
 
@@ -175,14 +208,8 @@ def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
                 if d < best:
                     best, best_j = d, j
         if best_j >= 0:
-            a, b = i, best_j
-            while a < b:
-                order[a], order[b] = order[b], order[a]
-                orient[a], orient[b] = orient[b], orient[a]
-                a += 1
-                b -= 1
+            _reverse(order, orient, i, best_j)
             for k in range(i, best_j + 1):
-                orient[k] = 1 - orient[k]
                 pos[order[k]] = k
             improved = True
     return improved
@@ -204,14 +231,7 @@ def _or_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: 
             last = i + length - 1
             s_first = 2 * order[i] + orient[i]
             e_last = 2 * order[last] + 1 - orient[last]
-            gain = 0.0
-            if i > 0:
-                gain += D[2 * order[i - 1] + 1 - orient[i - 1], s_first]
-            if last < n - 1:
-                gain += D[e_last, 2 * order[last + 1] + orient[last + 1]]
-            if i > 0 and last < n - 1:
-                gain -= D[2 * order[i - 1] + 1 - orient[i - 1],
-                          2 * order[last + 1] + orient[last + 1]]
+            gain = _run_gain(D, order, orient, i, last)
             best, best_p, best_rev = -1e-9, -2, False
             for src_k in range(2):
                 src = s_first if src_k == 0 else e_last
@@ -221,36 +241,11 @@ def _or_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: 
                     p = t if (e % 2) != orient[t] else t - 1
                     if i - 1 <= p <= last:
                         continue
-                    pe = 2 * order[p] + 1 - orient[p] if p >= 0 else -1
-                    ns = 2 * order[p + 1] + orient[p + 1] if p + 1 < n else -1
-                    base = D[pe, ns] if (pe >= 0 and ns >= 0) else 0.0
-                    for rev in (False, True):
-                        first, final = (e_last, s_first) if rev else (s_first, e_last)
-                        add = -base
-                        if pe >= 0:
-                            add += D[pe, first]
-                        if ns >= 0:
-                            add += D[final, ns]
-                        if add - gain < best:
-                            best, best_p, best_rev = add - gain, p, rev
+                    best, best_p, best_rev = _price_slot(D, order, orient, p, s_first, e_last,
+                                                         gain, best, best_p, best_rev)
             if best_p == -2:
                 continue
-            t = 0
-            for q in range(-1, n):
-                if i <= q <= last:
-                    continue
-                if q >= 0:
-                    new_order[t] = order[q]
-                    new_orient[t] = orient[q]
-                    t += 1
-                if q == best_p:
-                    for m in range(length):
-                        src = last - m if best_rev else i + m
-                        new_order[t] = order[src]
-                        new_orient[t] = 1 - orient[src] if best_rev else orient[src]
-                        t += 1
-            order[:] = new_order
-            orient[:] = new_orient
+            _move_run(order, orient, i, last, best_p, best_rev, new_order, new_orient)
             for k in range(n):
                 pos[order[k]] = k
             improved = True
