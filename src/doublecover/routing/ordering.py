@@ -51,29 +51,42 @@ def _reverse(order: np.ndarray, orient: np.ndarray, i: int, j: int) -> None:
 
 
 @numba.njit(cache=True)
-def _run_gain(D: np.ndarray, order: np.ndarray, orient: np.ndarray, i: int, last: int) -> float:
-    """Length saved by taking the run at positions i .. last out (its neighbours joined)."""
+def _refresh(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray, E: np.ndarray,
+             link: np.ndarray, lo: int, hi: int, with_links: bool) -> None:
+    """Entry ``S`` and exit ``E`` end of the pieces at positions lo .. hi and, with
+    ``with_links``, the links ``link[t] = D[E[t], S[t + 1]]`` that touch them."""
     n = len(order)
-    s_first = 2 * order[i] + orient[i]
-    e_last = 2 * order[last] + 1 - orient[last]
+    lo, hi = max(lo, 0), min(hi, n - 1)
+    for t in range(lo, hi + 1):
+        S[t] = 2 * order[t] + orient[t]
+        E[t] = 2 * order[t] + 1 - orient[t]
+    if with_links:
+        for t in range(max(lo - 1, 0), min(hi, n - 2) + 1):
+            link[t] = D[E[t], S[t + 1]]
+
+
+@numba.njit(cache=True)
+def _run_gain(D: np.ndarray, S: np.ndarray, E: np.ndarray, i: int, last: int) -> float:
+    """Length saved by taking the run at positions i .. last out (its neighbours joined)."""
+    n = len(S)
     gain = 0.0
     if i > 0:
-        gain += D[2 * order[i - 1] + 1 - orient[i - 1], s_first]
+        gain += D[E[i - 1], S[i]]
     if last < n - 1:
-        gain += D[e_last, 2 * order[last + 1] + orient[last + 1]]
+        gain += D[E[last], S[last + 1]]
     if i > 0 and last < n - 1:
-        gain -= D[2 * order[i - 1] + 1 - orient[i - 1], 2 * order[last + 1] + orient[last + 1]]
+        gain -= D[E[i - 1], S[last + 1]]
     return gain
 
 
 @numba.njit(cache=True)
-def _price_slot(D: np.ndarray, order: np.ndarray, orient: np.ndarray, p: int, s_first: int,
-                e_last: int, gain: float, best: float, best_p: int, best_rev: bool
+def _price_slot(D: np.ndarray, S: np.ndarray, E: np.ndarray, p: int, s_first: int, e_last: int,
+                gain: float, best: float, best_p: int, best_rev: bool
                 ) -> tuple[float, int, bool]:
     """The better of (best, best_p, best_rev) and the run put after position p, either way."""
-    n = len(order)
-    pe = 2 * order[p] + 1 - orient[p] if p >= 0 else -1
-    ns = 2 * order[p + 1] + orient[p + 1] if p + 1 < n else -1
+    n = len(S)
+    pe = E[p] if p >= 0 else -1
+    ns = S[p + 1] if p + 1 < n else -1
     base = D[pe, ns] if (pe >= 0 and ns >= 0) else 0.0
     for rev in (False, True):
         first, final = (e_last, s_first) if rev else (s_first, e_last)
@@ -88,54 +101,101 @@ def _price_slot(D: np.ndarray, order: np.ndarray, orient: np.ndarray, p: int, s_
 
 
 @numba.njit(cache=True)
-def _move_run(order: np.ndarray, orient: np.ndarray, i: int, last: int, p: int, rev: bool,
-              new_order: np.ndarray, new_orient: np.ndarray) -> None:
-    """Move the run at positions i .. last after position p (reversed if ``rev``), in place."""
+def _scan_slots(D: np.ndarray, DT: np.ndarray, S: np.ndarray, E: np.ndarray, link: np.ndarray,
+                lo: int, hi: int, s_first: int, e_last: int, gain: float, best: float,
+                best_p: int, best_rev: bool) -> tuple[float, int, bool]:
+    """:func:`_price_slot` over the slots after positions lo .. hi (all with a successor),
+    in order: the same prices, from four rows of ``D`` and of its transpose ``DT`` (C
+    order) and the current links, so that the scan reads rows, not columns."""
+    fwd_in, fwd_out = DT[s_first], D[e_last]  # driven forward: pe -> s_first, e_last -> ns
+    rev_in, rev_out = DT[e_last], D[s_first]  # reversed: pe -> e_last, s_first -> ns
+    for p in range(lo, hi + 1):
+        pe, ns = E[p], S[p + 1]
+        base = link[p]
+        add = -base
+        add += fwd_in[pe]
+        add += fwd_out[ns]
+        if add - gain < best:
+            best, best_p, best_rev = add - gain, p, False
+        add = -base
+        add += rev_in[pe]
+        add += rev_out[ns]
+        if add - gain < best:
+            best, best_p, best_rev = add - gain, p, True
+    return best, best_p, best_rev
+
+
+@numba.njit(cache=True)
+def _move_run(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
+              E: np.ndarray, link: np.ndarray, i: int, last: int, p: int, rev: bool,
+              work: np.ndarray, work_link: np.ndarray, with_links: bool) -> None:
+    """Move the run at positions i .. last after position p (reversed if ``rev``), in place,
+    with ``S``, ``E`` and (``with_links``) ``link``: a link between two pieces that were
+    neighbours the same way round before is copied, only the new ones are read from ``D``.
+
+    ``work``: (3, n) int scratch, ``work_link``: (n,) float scratch.
+    """
+    n = len(order)
+    new_order, new_orient, src = work[0], work[1], work[2]  # src: old position, -1 if flipped
     t = 0
-    for q in range(-1, len(order)):
+    for q in range(-1, n):
         if i <= q <= last:
             continue
         if q >= 0:
             new_order[t] = order[q]
             new_orient[t] = orient[q]
+            src[t] = q
             t += 1
         if q == p:
             for m in range(last - i + 1):
-                src = last - m if rev else i + m
-                new_order[t] = order[src]
-                new_orient[t] = 1 - orient[src] if rev else orient[src]
+                q2 = last - m if rev else i + m
+                new_order[t] = order[q2]
+                new_orient[t] = 1 - orient[q2] if rev else orient[q2]
+                src[t] = -1 if rev else q2
                 t += 1
+    if with_links:
+        for t in range(n - 1):
+            a, b = src[t], src[t + 1]
+            if a >= 0 and b == a + 1:
+                work_link[t] = link[a]
+            else:
+                work_link[t] = D[2 * new_order[t] + 1 - new_orient[t],
+                                 2 * new_order[t + 1] + new_orient[t + 1]]
+        link[:] = work_link[: n - 1]
     order[:] = new_order
     orient[:] = new_orient
+    _refresh(D, order, orient, S, E, link, 0, n - 1, False)
 
 
 @numba.njit(cache=True)
-def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> bool:
+def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
+             E: np.ndarray, link: np.ndarray) -> bool:
     """For each i the best reversal of a run [i, j], applied in place; True if any."""
     n = len(order)
     improved = False
     for i in range(n):
-        si = 2 * order[i] + orient[i]
-        le = 2 * order[i - 1] + 1 - orient[i - 1] if i > 0 else -1
+        si = S[i]
+        le = E[i - 1] if i > 0 else -1
         best, best_j = -1e-9, -1
         for j in range(i, n):
-            ej = 2 * order[j] + 1 - orient[j]
+            ej = E[j]
             d = 0.0
             if i > 0:
                 d += D[le, ej] - D[le, si]
             if j < n - 1:
-                sn = 2 * order[j + 1] + orient[j + 1]
-                d += D[si, sn] - D[ej, sn]
+                d += D[si, S[j + 1]] - link[j]
             if d < best:
                 best, best_j = d, j
         if best_j >= 0:
             _reverse(order, orient, i, best_j)
+            _refresh(D, order, orient, S, E, link, i, best_j, True)
             improved = True
     return improved
 
 
 @numba.njit(cache=True)
-def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int) -> bool:
+def _or_opt(D: np.ndarray, DT: np.ndarray, order: np.ndarray, orient: np.ndarray,
+            S: np.ndarray, E: np.ndarray, link: np.ndarray, max_run: int) -> bool:
     """Move runs of 1..max_run pieces to their best slot, either way round, in place.
 
     A slot is named by the original index ``p`` of the piece it follows (-1:
@@ -143,30 +203,36 @@ def _or_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int) 
     """
     n = len(order)
     improved = False
-    new_order = np.empty_like(order)
-    new_orient = np.empty_like(orient)
+    work = np.empty((3, n), dtype=np.int64)
+    work_link = np.empty(n)
     for length in range(1, min(max_run, n - 1) + 1):
         for i in range(n - length + 1):
             last = i + length - 1
-            s_first = 2 * order[i] + orient[i]
-            e_last = 2 * order[last] + 1 - orient[last]
-            gain = _run_gain(D, order, orient, i, last)
+            s_first, e_last = S[i], E[last]
+            gain = _run_gain(D, S, E, i, last)
             best, best_p, best_rev = -1e-9, -2, False
-            for p in range(-1, n):
-                if i - 1 <= p <= last:
-                    continue
-                best, best_p, best_rev = _price_slot(D, order, orient, p, s_first, e_last,
-                                                     gain, best, best_p, best_rev)
+            # The slots in order: the front, then after 0 .. i - 2 and last + 1 .. n - 1.
+            if i >= 1:
+                best, best_p, best_rev = _price_slot(D, S, E, -1, s_first, e_last, gain, best,
+                                                     best_p, best_rev)
+            best, best_p, best_rev = _scan_slots(D, DT, S, E, link, 0, min(i - 2, n - 2),
+                                                 s_first, e_last, gain, best, best_p, best_rev)
+            best, best_p, best_rev = _scan_slots(D, DT, S, E, link, last + 1, n - 2, s_first,
+                                                 e_last, gain, best, best_p, best_rev)
+            if last + 1 <= n - 1:
+                best, best_p, best_rev = _price_slot(D, S, E, n - 1, s_first, e_last, gain,
+                                                     best, best_p, best_rev)
             if best_p == -2:
                 continue
-            _move_run(order, orient, i, last, best_p, best_rev, new_order, new_orient)
+            _move_run(D, order, orient, S, E, link, i, last, best_p, best_rev, work, work_link,
+                      True)
             improved = True
     return improved
 
 
 @numba.njit(cache=True)
-def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
-                  near: np.ndarray) -> bool:
+def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
+                  E: np.ndarray, near: np.ndarray) -> bool:
     """:func:`_two_opt` over the runs [i, j] whose reversal links an end to a listed neighbour.
 
     ``near[e]`` lists the nearest piece ends of end ``e``; the candidate j
@@ -177,10 +243,11 @@ def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
     pos = np.empty(n, dtype=np.int64)
     for t in range(n):
         pos[order[t]] = t
+    no_links = np.empty(0)
     improved = False
     for i in range(n):
-        si = 2 * order[i] + orient[i]
-        le = 2 * order[i - 1] + 1 - orient[i - 1] if i > 0 else -1
+        si = S[i]
+        le = E[i - 1] if i > 0 else -1
         best, best_j = -1e-9, -1
         for side in range(2):
             if side == 0 and i == 0:
@@ -198,17 +265,18 @@ def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
                     if is_exit or t - 1 < i:
                         continue
                     j = t - 1
-                ej = 2 * order[j] + 1 - orient[j]
+                ej = E[j]
                 d = 0.0
                 if i > 0:
                     d += D[le, ej] - D[le, si]
                 if j < n - 1:
-                    sn = 2 * order[j + 1] + orient[j + 1]
+                    sn = S[j + 1]
                     d += D[si, sn] - D[ej, sn]
                 if d < best:
                     best, best_j = d, j
         if best_j >= 0:
             _reverse(order, orient, i, best_j)
+            _refresh(D, order, orient, S, E, no_links, i, best_j, False)
             for k in range(i, best_j + 1):
                 pos[order[k]] = k
             improved = True
@@ -216,22 +284,21 @@ def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
 
 
 @numba.njit(cache=True)
-def _or_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: int,
-                 near: np.ndarray) -> bool:
+def _or_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
+                 E: np.ndarray, max_run: int, near: np.ndarray) -> bool:
     """:func:`_or_opt` over the slots next to a listed neighbour of the run's ends."""
     n = len(order)
     pos = np.empty(n, dtype=np.int64)
     for t in range(n):
         pos[order[t]] = t
     improved = False
-    new_order = np.empty_like(order)
-    new_orient = np.empty_like(orient)
+    work = np.empty((3, n), dtype=np.int64)
+    work_link = np.empty(n)
     for length in range(1, min(max_run, n - 1) + 1):
         for i in range(n - length + 1):
             last = i + length - 1
-            s_first = 2 * order[i] + orient[i]
-            e_last = 2 * order[last] + 1 - orient[last]
-            gain = _run_gain(D, order, orient, i, last)
+            s_first, e_last = S[i], E[last]
+            gain = _run_gain(D, S, E, i, last)
             best, best_p, best_rev = -1e-9, -2, False
             for src_k in range(2):
                 src = s_first if src_k == 0 else e_last
@@ -241,11 +308,12 @@ def _or_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, max_run: 
                     p = t if (e % 2) != orient[t] else t - 1
                     if i - 1 <= p <= last:
                         continue
-                    best, best_p, best_rev = _price_slot(D, order, orient, p, s_first, e_last,
-                                                         gain, best, best_p, best_rev)
+                    best, best_p, best_rev = _price_slot(D, S, E, p, s_first, e_last, gain,
+                                                         best, best_p, best_rev)
             if best_p == -2:
                 continue
-            _move_run(order, orient, i, last, best_p, best_rev, new_order, new_orient)
+            _move_run(D, order, orient, S, E, work_link, i, last, best_p, best_rev, work,
+                      work_link, False)
             for k in range(n):
                 pos[order[k]] = k
             improved = True
@@ -267,16 +335,26 @@ def _neighbours(D: np.ndarray) -> np.ndarray:
 
 
 def _improve(D: np.ndarray, order: np.ndarray, orient: np.ndarray,
-             near: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """2-opt and or-opt to a local optimum; with ``near``, over neighbour lists only."""
+             near: np.ndarray | None = None, DT: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """2-opt and or-opt to a local optimum; with ``near``, over neighbour lists only.
+
+    ``DT``: ``D`` transposed in C order (made here when not given).
+    """
     order, orient = order.astype(np.int64), orient.astype(np.int64)
+    D = np.ascontiguousarray(D, dtype=float)
+    DT = np.ascontiguousarray(D.T) if DT is None else DT
+    n = len(order)
+    S, E, link = (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
+                  np.zeros(max(n - 1, 0)))
+    _refresh(D, order, orient, S, E, link, 0, n - 1, near is None)
     for _ in range(MAX_PASSES):
         if near is None:
-            moved = _two_opt(D, order, orient)
-            moved = _or_opt(D, order, orient, OR_OPT_MAX) or moved
+            moved = _two_opt(D, order, orient, S, E, link)
+            moved = _or_opt(D, DT, order, orient, S, E, link, OR_OPT_MAX) or moved
         else:
-            moved = _two_opt_near(D, order, orient, near)
-            moved = _or_opt_near(D, order, orient, OR_OPT_MAX, near) or moved
+            moved = _two_opt_near(D, order, orient, S, E, near)
+            moved = _or_opt_near(D, order, orient, S, E, OR_OPT_MAX, near) or moved
         if not moved:
             break
     return order, orient
@@ -360,9 +438,11 @@ def order_ends(D: np.ndarray, *, keep_first: bool = False) -> tuple[np.ndarray, 
         firsts = np.unique(np.linspace(0, n - 1, min(n, NN_STARTS)).round().astype(np.int64))
         starts += [_nearest_neighbour(D, int(f), o) for f in firsts for o in (0, 1)]
     near = _neighbours(D) if n > FULL_SEARCH_MAX else None
+    D = np.ascontiguousarray(D, dtype=float)
+    DT = np.ascontiguousarray(D.T)
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     for order, orient in starts:
-        order, orient = _improve(D, order, orient, near)
+        order, orient = _improve(D, order, orient, near, DT)
         cost = _tour_cost(D, order, orient)
         if best is None or cost < best[0] - 1e-12:
             best = (cost, order, orient)
