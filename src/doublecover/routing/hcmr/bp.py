@@ -13,7 +13,7 @@ the unused edges by a key built from small named rules:
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
@@ -97,6 +97,8 @@ class EdgeGeometry:
 
     inc: dict[int, list[int]]
     mid: tuple[np.ndarray, ...]
+    #: (edge in, edge out) -> distance of their midpoints, filled as the walks ask.
+    dist: dict[tuple[int, int], float] = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def of(cls, table: EdgeTable) -> EdgeGeometry:
@@ -145,7 +147,10 @@ class _Walk:
         cont = int(self.continuity is not None and t.kinds[f] != TRANSIT
                    and t.kinds[e_in] != TRANSIT
                    and not self.continuity(t.ids[e_in], t.ids[f]))
-        dist = float(np.linalg.norm(self.geo.mid[f] - self.geo.mid[e_in]))
+        geo = self.geo
+        dist = geo.dist.get((e_in, f))
+        if dist is None:
+            dist = geo.dist[e_in, f] = float(np.linalg.norm(geo.mid[f] - geo.mid[e_in]))
         if self.rng is not None:
             dist *= float(self.rng.uniform(0.5, 1.5))
         return bridge_rule, cont, dist

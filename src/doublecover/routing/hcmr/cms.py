@@ -196,6 +196,7 @@ class _Search:
         self._visited: set[int] = set()
         self._bridge_nodes: dict[int, int] = {}  # vertex -> visited bridges at it
         self._cell_nodes: dict[int, int] = {}  # vertex -> visited cycles' cells at it
+        self._ranks: dict[int, list[int]] = {}  # last segment -> successor ranks (this run)
 
     def _update(self, k: int, step: int) -> None:
         touch, visited, frontier = self._touch, self._visited, self._frontier
@@ -249,14 +250,23 @@ class _Search:
             return False
         self.budget -= 1
         last = seq[-1]
-        adj, lx, ly, ys = self._adj[last], segs[last].x, segs[last].y, self._ys
-        # Only segments touching the visited ones can be admissible.  Those
-        # touching the last one first (the tour walks on from it), then sweep
-        # order: ahead of the last segment first, nearest first (k breaks ties,
-        # so sorting the key tuples sorts the segments).
-        keys = sorted([(k not in adj, order_key[k] < lx, abs(order_key[k] - lx),
-                        abs(ys[k] - ly), k) for k in self._frontier])
-        return _Frame(visited, merged, [t[4] for t in keys])
+        rank = self._ranks.get(last)
+        if rank is None:
+            rank = self._ranks[last] = self._rank_after(last, order_key)
+        # Only segments touching the visited ones can be admissible.
+        return _Frame(visited, merged, sorted(self._frontier, key=rank.__getitem__))
+
+    def _rank_after(self, last: int, order_key: list[float]) -> list[int]:
+        """Rank of every segment as a successor of ``last``: those touching it first (the
+        tour walks on from it), then sweep order: ahead of ``last`` first, nearest first
+        (k breaks ties).  The children of a DFS node are its frontier in this order."""
+        adj, lx, ly, ys = self._adj[last], self.segs[last].x, self.segs[last].y, self._ys
+        keys = sorted((k not in adj, order_key[k] < lx, abs(order_key[k] - lx),
+                       abs(ys[k] - ly), k) for k in range(len(self.segs)))
+        rank = [0] * len(keys)
+        for r, t in enumerate(keys):
+            rank[t[4]] = r
+        return rank
 
     def _push(self, k: int, seq: list[int]) -> None:
         seq.append(k)
@@ -268,6 +278,7 @@ class _Search:
     def run(self, first: int, order_key: np.ndarray) -> None:
         """One DFS from segment ``first``."""
         keys = [float(v) for v in order_key]
+        self._ranks = {}
         seq: list[int] = []
         self._push(first, seq)
         s0 = self.segs[first]
