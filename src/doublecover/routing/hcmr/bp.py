@@ -99,6 +99,17 @@ class EdgeGeometry:
     mid: tuple[np.ndarray, ...]
     #: (edge in, edge out) -> distance of their midpoints, filled as the walks ask.
     dist: dict[tuple[int, int], float] = field(default_factory=dict, compare=False, repr=False)
+    #: (cycle mask, orientation) -> :func:`_cycle_successors` (read only), filled likewise.
+    successors: dict[tuple[int, int], dict[int, int]] = field(default_factory=dict,
+                                                              compare=False, repr=False)
+
+    def cycle_successors(self, table: EdgeTable, mask: int, orientation: int) -> dict[int, int]:
+        """:func:`_cycle_successors` of ``table`` (the table this geometry is of), memoised."""
+        key = (mask, orientation)
+        hit = self.successors.get(key)
+        if hit is None:
+            hit = self.successors[key] = _cycle_successors(table, mask, orientation)
+        return hit
 
     @classmethod
     def of(cls, table: EdgeTable) -> EdgeGeometry:
@@ -135,7 +146,8 @@ class _Walk:
         self.is_bridge_seg = [s.kind == "bridge" for s in sequence]
         # Preferred edge of each cycle at each of its vertices, for its orientation.
         self.prefer: list[dict[int, int]] = [
-            _cycle_successors(table, s.mask, 1 if orientation is None else int(orientation[p]))
+            geometry.cycle_successors(table, s.mask,
+                                      1 if orientation is None else int(orientation[p]))
             if s.kind == "cycle" else {} for p, s in enumerate(sequence)]
         self.used = [False] * n_e
 

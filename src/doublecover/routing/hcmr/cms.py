@@ -187,6 +187,7 @@ class _Search:
             self._nbr.append(tuple(shared.items()))
         self._adj = [frozenset(j for j, _ in nb) for nb in self._nbr]
         self._is_bridge = [s.kind == "bridge" for s in segs]
+        self._cycle_masks = [s.mask if s.kind == "cycle" else 0 for s in segs]
         self._ys = [s.y for s in segs]
         self._counted = [tuple(s.nodes) if s.kind == "bridge" else tuple(self.cells_at[k])
                          for k, s in enumerate(segs)]
@@ -285,45 +286,49 @@ class _Search:
         top = self.expand(1 << first, s0.mask if s0.kind == "cycle" else 0, seq, keys)
         stack = [top] if isinstance(top, _Frame) else []
         n_last = len(self.segs) - 1
+        # Constant through the run: the found list, the dead sets, each segment's
+        # mask (0 for bridges: they leave the merged cycle set as it is).
+        found, want, dead, masks = self.found, self.want, self.dead, self._cycle_masks
+        admissible, expand, push, pop = self.admissible, self.expand, self._push, self._pop
         while stack:
             frame = stack[-1]
+            cand, pos, n_cand, merged = frame.cand, frame.pos, len(frame.cand), frame.merged
+            short = len(seq) < n_last  # the same for every child of this frame
             pushed = False
-            while frame.pos < len(frame.cand):
-                if len(self.found) >= self.want:
+            while pos < n_cand:
+                if len(found) >= want:
                     frame.any_ok = True  # enough found: unwind without marking dead
-                    frame.pos = len(frame.cand)
+                    pos = n_cand
                     break
-                if self.budget <= 0 and len(seq) < n_last:
+                if short and self.budget <= 0:
                     # Out of budget, a child could only complete if it were the last
                     # segment: the remaining children all fail, and nothing is marked.
-                    frame.pos = len(frame.cand)
+                    pos = n_cand
                     break
-                k = frame.cand[frame.pos]
-                frame.pos += 1
+                k = cand[pos]
+                pos += 1
                 visited = frame.visited | (1 << k)
-                if visited in self.dead and len(seq) < n_last:
+                if short and visited in dead:
                     continue  # a known dead end: expand would fail without looking
-                if not self.admissible(k, frame.merged):
+                if not admissible(k, merged):
                     continue
-                s = self.segs[k]
-                self._push(k, seq)
-                sub = self.expand(visited,
-                                  frame.merged ^ s.mask if s.kind == "cycle" else frame.merged,
-                                  seq, keys)
+                push(k, seq)
+                sub = expand(visited, merged ^ masks[k], seq, keys)
                 if isinstance(sub, _Frame):
                     stack.append(sub)
                     pushed = True
                     break
                 frame.any_ok |= sub
-                self._pop(seq)
+                pop(seq)
+            frame.pos = pos
             if pushed:
                 continue
             stack.pop()
             if not frame.any_ok and self.budget > 0:
-                self.dead.add(frame.visited)  # explored without completion: exact pruning
+                dead.add(frame.visited)  # explored without completion: exact pruning
             if stack:
                 stack[-1].any_ok |= frame.any_ok
-                self._pop(seq)
+                pop(seq)
         self._pop(seq)
 
 
