@@ -187,10 +187,16 @@ def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
                          cache=problem.cache, merge_cells=merge_cells and not paper,
                          as_traversed=paper and not regulated,
                          polish=problem.conditions.polish and not paper)
-    split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
-                        polish=problem.conditions.polish and not paper,
-                        start_positions=problem.start_positions(), workspace=sc.workspace,
-                        returns=problem.returns)
+    # Different tours often realise to the same chain (HCMR's candidates on U100: 9
+    # tours, 3 chains); the split depends only on the chain and the problem.
+    key = ("split", chain.signature())
+    split = problem.cache.get(key)
+    if split is None:
+        split = problem.cache[key] = split_chain(
+            chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
+            polish=problem.conditions.polish and not paper,
+            start_positions=problem.start_positions(), workspace=sc.workspace,
+            returns=problem.returns)
     return Allocation(tuple(tour), chain, split)
 
 

@@ -8,6 +8,7 @@ split (:mod:`doublecover.routing.split`) cuts into robot paths.
 from __future__ import annotations
 
 import functools
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -57,6 +58,20 @@ class Chain:
         """(n,) length of each joint that is a connection, 0 for other joints [m]."""
         return np.array([j.length if k == CONNECTION else 0.0
                          for j, k in zip(self.joints, self.joint_kinds, strict=True)])
+
+    def signature(self) -> bytes:
+        """SHA-256 of the chain's content (every segment's mode, edge, wait and points,
+        every joint kind): equal chains have equal signatures, so work done on a chain
+        (its split) can be kept by it."""
+        h = hashlib.sha256()
+        for seg in (*self.works, *self.joints):
+            h.update(f"{seg.mode.value}|{seg.edge}|{seg.wait!r}|{len(seg.xy)}|".encode())
+            h.update(np.ascontiguousarray(seg.xy, dtype=float).tobytes())
+            if seg.crack is not None:
+                h.update(b"c%d|" % len(seg.crack))
+                h.update(np.ascontiguousarray(seg.crack, dtype=float).tobytes())
+        h.update("|".join(self.joint_kinds).encode())
+        return h.digest()
 
     def durations(self, robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
         """Nominal durations of works and joints, two (n,) arrays [s]."""
