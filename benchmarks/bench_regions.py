@@ -97,6 +97,7 @@ def one_run(k: int, n: int, mode: str, planner: str, jobs: int, regions: str,
             "rss_main_mb": main, "rss_worker_mb": child,
             "rss_total_mb": main + workers * child,
             "region_work": region_work, "per_region": per_region,
+            "timings": {k: round(float(v), 3) for k, v in p.timings.items()},
             "plan_sha256": hashlib.sha256(p.to_json().encode()).hexdigest()}
 
 
