@@ -146,6 +146,25 @@ def test_coster_equals_allocate_single_robot(prob):
                                                     rel=1e-12, abs=1e-9)
 
 
+@pytest.mark.parametrize("prob", PROBLEMS[:6])
+def test_allocate_reuses_a_split_only_for_the_same_chain(prob):
+    """allocate's split memo (keyed by the chain's content) gives every tour the split
+    its own chain gets from split_chain, whether or not another tour made it first."""
+    from doublecover.routing.split import split_chain
+
+    sc = prob.scenario
+    tours = list(hcmr_tours(prob, rng=0).tours)[:6] + [tuple(scc_tour(prob.graphs.sim))]
+    for tour in tours:
+        a = allocate(prob, tour)
+        fresh = split_chain(a.chain, n_robots=sc.team.n_robots, robot=sc.robot,
+                            alpha=sc.team.alpha, polish=prob.conditions.polish,
+                            start_positions=prob.start_positions(), workspace=sc.workspace,
+                            returns=prob.returns)
+        assert a.split.objective == fresh.objective
+        assert [[s.xy.tolist() for s in r.segments] for r in a.split.robots] == \
+            [[s.xy.tolist() for s in r.segments] for r in fresh.robots]
+
+
 def _brute_force_circuits(g: nx.MultiGraph) -> int:
     edges = sorted(g.edges(keys=True, data=True), key=lambda t: t[3]["id"])
     first, rest = edges[0], edges[1:]

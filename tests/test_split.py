@@ -136,3 +136,27 @@ def test_start_positions_get_an_approach() -> None:
     split = split_chain(chain, n_robots=2, robot=ROBOT, alpha=0.1, start_positions=starts)
     for p, s in zip(split.robots, starts, strict=True):
         np.testing.assert_allclose(p.segments[0].xy[0], s)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 30), which=st.integers(0, 2))
+def test_chain_signature_is_its_content(seed: int, n: int, which: int) -> None:
+    """Equal chains sign alike (the split memo of ``allocate`` relies on it); a moved
+    point, another edge id or another joint kind signs differently."""
+    a, b = random_chain(seed, n), random_chain(seed, n)
+    assert a is not b and a.signature() == b.signature()
+    k = seed % n
+    w = a.works[k]
+    if which == 0:
+        xy = w.xy.copy()
+        xy[-1, 0] += 1e-9
+        changed = Segment(w.mode, xy, crack=w.crack, edge=w.edge)
+        c = Chain(a.works[:k] + (changed,) + a.works[k + 1:], a.joints, a.joint_kinds)
+    elif which == 1:
+        changed = Segment(w.mode, w.xy, crack=w.crack, edge=(w.edge or 0) + 1)
+        c = Chain(a.works[:k] + (changed,) + a.works[k + 1:], a.joints, a.joint_kinds)
+    else:
+        kinds = list(a.joint_kinds)
+        kinds[k] = HOP if kinds[k] == CONNECTION else CONNECTION
+        c = Chain(a.works, a.joints, tuple(kinds))
+    assert c.signature() != a.signature()
