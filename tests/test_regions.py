@@ -12,6 +12,7 @@ give the same plan as planning here.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -33,6 +34,7 @@ from doublecover.regions import (
     plan_regions,
     region_owners,
     resolve_regions,
+    true_free_area,
 )
 from doublecover.scenario import CrackNetwork, Scenario, TeamParams
 from doublecover.trajectory import Mode, RobotPath, Segment
@@ -235,3 +237,37 @@ def test_region_joined_plans_are_deconflicted_as_a_whole():
         plain.metrics["total_path_length_m"] + rep["pullover_length_m"])
     assert p.metrics["task_time_s"] >= plain.metrics["task_time_s"] - 1e-9
     assert "deconfliction" not in plain.info
+
+
+@settings(max_examples=25, deadline=None)
+@given(k=st.integers(1, 4), n=st.integers(0, 12), seed=st.integers(0, 10_000))
+def test_true_free_area_is_the_whole_band_formula(k, n, seed):
+    """true_free_area (each region against the buffers that reach it) equals its
+    definition: the regions' A_w less their overlap with the r-band of every service
+    line near a border, the band taken whole."""
+    rng = np.random.default_rng(seed)
+    r = 0.236
+    regions, results = [], []
+    for i in range(k):
+        for j in range(k):
+            lo = np.array([i * 4.7, j * 4.5])
+            p = rng.uniform(lo, lo + [4.7, 4.5], (n, 2))
+            q = np.clip(p + rng.normal(0, 0.8, (n, 2)), lo, lo + [4.7, 4.5])
+            lines = np.stack([p, q], axis=1) if n else np.zeros((0, 2, 2))
+            cell = box(*lo, *(lo + [4.7, 4.5]))
+            own = shapely.union_all(shapely.buffer(shapely.linestrings(lines), r)) if n else None
+            free = cell if own is None else cell.difference(own)
+            regions.append(SimpleNamespace(polygon=cell))
+            results.append(SimpleNamespace(free=free, service_lines=lines))
+    got = true_free_area(results, regions, r)
+    lines = np.concatenate([res.service_lines for res in results])
+    want = float(sum(res.free.area for res in results))
+    if len(lines):
+        borders = shapely.union_all([reg.polygon.boundary for reg in regions])
+        geoms = shapely.linestrings(lines)
+        near = shapely.STRtree(geoms).query(borders, predicate="dwithin", distance=r)
+        if len(near):
+            band = shapely.union_all(shapely.buffer(geoms[np.unique(near)], r, quad_segs=16))
+            want -= float(shapely.area(shapely.intersection(
+                [res.free for res in results], band)).sum())
+    assert got == pytest.approx(want, rel=1e-9, abs=1e-9)

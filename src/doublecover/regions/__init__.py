@@ -213,10 +213,32 @@ def true_free_area(results: Sequence[RegionResult], regions: Sequence[Region], r
     near = shapely.STRtree(geoms).query(borders, predicate="dwithin", distance=r)
     if not len(near):
         return total
-    band = shapely.union_all(shapely.buffer(geoms[np.unique(near)], r, quad_segs=16))
-    frees = [res.free for res in results]
-    shapely.prepare(band)
-    return total - float(shapely.area(shapely.intersection(frees, band)).sum())
+    # Each region's A_w against the union of only the buffers that reach it: the whole
+    # band against every region was quadratic in the number of regions (38 s at 1,000x).
+    buffers = shapely.buffer(geoms[np.unique(near)], r, quad_segs=16)
+    frees = np.array([res.free for res in results], dtype=object)
+    fi, bi = shapely.STRtree(buffers).query(frees, predicate="intersects")
+    order = np.argsort(fi, kind="stable")
+    fi, bi = fi[order], bi[order]
+    lost = 0.0
+    for i, start, stop in _runs(fi):
+        band = shapely.union_all(buffers[bi[start:stop]])
+        lost += float(shapely.area(shapely.intersection(frees[i], band)))
+    return total - lost
+
+
+def _runs(keys: np.ndarray) -> list[tuple[int, int, int]]:
+    """(key, start, stop) of each run of equal values in a sorted int array.
+
+    >>> _runs(np.array([0, 0, 2, 5, 5, 5]))
+    [(0, 0, 2), (2, 2, 3), (5, 3, 6)]
+    """
+    if not len(keys):
+        return []
+    cut = np.flatnonzero(np.diff(keys)) + 1
+    starts = np.concatenate([[0], cut])
+    stops = np.concatenate([cut, [len(keys)]])
+    return [(int(keys[a]), int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
 
 def join_plans(scenario: Scenario, regions: Sequence[Region], results: Sequence[RegionResult],
