@@ -118,6 +118,13 @@ def sweeps(cell: Cell) -> list[Sweep]:
     >>> [round(sw.hop_length, 3) for sw in sweeps(d.cells[0])]
     [1.746, 0.5, 0.5, 1.746, 1.746, 0.5, 0.5, 1.746]
     """
+    hit = cell.memo.get("sweeps")
+    if hit is None:
+        hit = cell.memo["sweeps"] = _sweeps(cell)
+    return list(hit)  # type: ignore[call-overload]
+
+
+def _sweeps(cell: Cell) -> list[Sweep]:
     lanes = list(cell.lanes)
     if not lanes:
         return []

@@ -39,6 +39,8 @@ class Cell:
     left: int
     right: int
     lanes: tuple[np.ndarray, ...]
+    #: What is computed once per cell: its sweeps (:func:`doublecover.decomposition.sweeps`).
+    memo: dict[str, object] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def x_min(self) -> float:
