@@ -121,7 +121,7 @@ def sweeps(cell: Cell) -> list[Sweep]:
     hit = cell.memo.get("sweeps")
     if hit is None:
         hit = cell.memo["sweeps"] = _sweeps(cell)
-    return list(hit)  # type: ignore[call-overload]
+    return list(hit)
 
 
 def _sweeps(cell: Cell) -> list[Sweep]:

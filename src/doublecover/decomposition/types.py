@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -40,7 +41,7 @@ class Cell:
     right: int
     lanes: tuple[np.ndarray, ...]
     #: What is computed once per cell: its sweeps (:func:`doublecover.decomposition.sweeps`).
-    memo: dict[str, object] = field(default_factory=dict, compare=False, repr=False)
+    memo: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def x_min(self) -> float:
