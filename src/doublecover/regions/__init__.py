@@ -220,25 +220,13 @@ def true_free_area(results: Sequence[RegionResult], regions: Sequence[Region], r
     fi, bi = shapely.STRtree(buffers).query(frees, predicate="intersects")
     order = np.argsort(fi, kind="stable")
     fi, bi = fi[order], bi[order]
+    cut = np.flatnonzero(np.diff(fi)) + 1  # where the next region's pairs begin
     lost = 0.0
-    for i, start, stop in _runs(fi):
-        band = shapely.union_all(buffers[bi[start:stop]])
-        lost += float(shapely.area(shapely.intersection(frees[i], band)))
+    if len(fi):
+        for i, reach in zip(fi[np.r_[0, cut]], np.split(bi, cut), strict=True):
+            band = shapely.union_all(buffers[reach])
+            lost += float(shapely.area(shapely.intersection(frees[i], band)))
     return total - lost
-
-
-def _runs(keys: np.ndarray) -> list[tuple[int, int, int]]:
-    """(key, start, stop) of each run of equal values in a sorted int array.
-
-    >>> _runs(np.array([0, 0, 2, 5, 5, 5]))
-    [(0, 0, 2), (2, 2, 3), (5, 3, 6)]
-    """
-    if not len(keys):
-        return []
-    cut = np.flatnonzero(np.diff(keys)) + 1
-    starts = np.concatenate([[0], cut])
-    stops = np.concatenate([cut, [len(keys)]])
-    return [(int(keys[a]), int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
 
 def join_plans(scenario: Scenario, regions: Sequence[Region], results: Sequence[RegionResult],
