@@ -78,3 +78,21 @@ def test_filling_coverage_equals_the_test_against_the_whole_path(robots, cracks,
         assert got == _filling_against_the_whole_path(robots, geom, tol)
     else:
         assert got == 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(service=st.lists(small_polylines(6), min_size=1, max_size=3),
+       noise=st.sampled_from([0.0, 0.3, 0.9, 1.02, 2.0]), tol=st.sampled_from([0.01, 0.05, 0.2]),
+       seed=st.integers(0, 2**16))
+def test_filling_coverage_certified_segments_answer_as_every_sample(service, noise, tol, seed):
+    """Cracks running along the service path within about ``noise * tol`` of it: most crack
+    segments are certified without testing their samples, and the answer is unchanged,
+    exactly, also where part of a crack strays beyond ``tol``."""
+    rng = np.random.default_rng(seed)
+    robots = (RobotPath(tuple(Segment(Mode.SERVICE, xy) for xy in service)),)
+    cracks = []
+    for xy in service:
+        dense = shapely.get_coordinates(shapely.segmentize(shapely.linestrings(xy), 0.01))
+        cracks.append(dense + rng.normal(0.0, noise * tol / 2, dense.shape))
+    geom = MultiLineString(cracks)
+    assert filling_coverage(robots, geom, tol) == _filling_against_the_whole_path(robots, geom, tol)

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from scipy.spatial import cKDTree
 from shapely.geometry import LineString, MultiLineString
 
 from doublecover.geometry import distance_matrix
@@ -100,29 +101,129 @@ def filling_coverage(robots: tuple[RobotPath, ...], cracks: MultiLineString, tol
     Planner level uses ``tol = a`` (robot centre on the simplified path); the
     crack is sampled every :data:`CRACK_SAMPLE_STEP` and each sample weighted
     by the crack length it stands for.
+
+    A sample is within ``tol`` of the service path iff it is within ``tol`` of
+    one of its pieces (an STRtree query, :data:`FILLING_BATCH` samples at a
+    time).  Most samples need no query: the distance to a straight service
+    segment is convex along a straight crack segment, so when both ends of a
+    crack segment are within ``tol`` of one service segment every sample of it
+    is (:class:`_ServiceSegments`).  The answer is the one of testing every
+    sample.
     """
     service = [s.xy for p in robots for s in p.segments if s.mode is Mode.SERVICE]
     if not service or cracks.is_empty:
         return 0.0
-    # Each crack's samples are tested against the service pieces near them (an
-    # STRtree query): a sample is within tol of the service path iff it is
-    # within tol of one piece.  The whole path as one prepared geometry made
-    # every test cost the whole path (most of a large plan's metrics); one
-    # query per crack keeps the memory to the longest crack's samples.
-    tree = shapely.STRtree([LineString(xy) for xy in service])
+    segments = _ServiceSegments(service, tol)
+    lines = np.array(list(cracks.geoms), dtype=object)
+    # Batches of whole cracks of about FILLING_BATCH samples each (bounded memory).
+    samples = np.cumsum(shapely.length(lines) / CRACK_SAMPLE_STEP
+                        + shapely.get_num_coordinates(lines))
+    cuts = np.flatnonzero(np.diff(samples // FILLING_BATCH) > 0) + 1
     total = hit = 0.0
-    for line in cracks.geoms:
-        xy = shapely.get_coordinates(shapely.segmentize(line, CRACK_SAMPLE_STEP))
-        seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-        w = np.zeros(len(xy))
-        w[:-1] += seg / 2
-        w[1:] += seg / 2
-        inside = np.zeros(len(xy), dtype=bool)
-        inside[tree.query(shapely.points(xy), predicate="dwithin",
-                          distance=tol * (1 + 1e-9))[0]] = True
-        total += w.sum()
-        hit += w[inside].sum()
+    for part in np.split(lines, cuts):
+        for t, h in _filling_batch(part, segments):  # crack by crack, in order
+            total += t
+            hit += h
     return float(hit / total) if total > 0 else 0.0
+
+
+#: Crack samples tested per STRtree query of :func:`filling_coverage` (bounds its memory).
+FILLING_BATCH = 400_000
+
+
+class _ServiceSegments:
+    """The service path's pieces (an STRtree, built when a sample needs it) and straight
+    segments, to certify crack segments near them.
+
+    Each segment is cut into pieces at most ``tol`` long; a k-d tree over the pieces'
+    midpoints gives every crack vertex a nearby segment (the one of its nearest piece).
+    """
+
+    def __init__(self, service: list[np.ndarray], tol: float) -> None:
+        self.service = service
+        self._pieces: shapely.STRtree | None = None
+        self.tol = tol
+        self.tree: cKDTree | None = None
+        ends = [np.stack([xy[:-1], xy[1:]], axis=1) for xy in service if len(xy) > 1]
+        seg = np.concatenate(ends) if ends else np.zeros((0, 2, 2))
+        self.a, self.ab = seg[:, 0], seg[:, 1] - seg[:, 0]
+        # The margin of the certificate (1e-9 tol) must dwarf the rounding of the
+        # coordinates and of both distance computations (a few ulp of the largest).
+        scale = float(np.abs(seg).max()) if len(seg) else 0.0
+        if not len(seg) or tol <= 1e-5 * max(1.0, scale):
+            return
+        n = np.maximum(np.ceil(np.linalg.norm(self.ab, axis=1) / tol), 1).astype(np.int64)
+        self.parent = np.repeat(np.arange(len(seg)), n)
+        first = np.repeat(np.cumsum(n) - n, n)
+        t = (np.arange(len(self.parent)) - first + 0.5) / n[self.parent]
+        mids = self.a[self.parent] + t[:, None] * self.ab[self.parent]
+        self.tree = cKDTree(mids)
+
+    def within(self, points: np.ndarray) -> np.ndarray:
+        """Indices of ``points`` within ``tol`` of a service piece (GEOS, the reference test)."""
+        if self._pieces is None:
+            self._pieces = shapely.STRtree([LineString(xy) for xy in self.service])
+        return self._pieces.query(shapely.points(points), predicate="dwithin",
+                                  distance=self.tol * (1 + 1e-9))[0]
+
+    def distance(self, p: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Distance of points ``p`` to segments ``s`` (index arrays of the same length)."""
+        a, ab = self.a[s], self.ab[s]
+        den = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+        return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+    def certified(self, coords: np.ndarray, owner: np.ndarray) -> np.ndarray:
+        """Per crack segment (vertex k to k + 1 of ``coords``, -1 entry fewer): whether it is
+        all within ``tol`` of one service segment.
+
+        Both its ends within ``tol`` of that segment (with a relative margin far above the
+        rounding of the test) suffice: the distance to a segment is convex along a line.
+        """
+        out = np.zeros(max(len(coords) - 1, 0), dtype=bool)
+        if self.tree is None or len(coords) < 2:
+            return out
+        near = self.parent[self.tree.query(coords)[1]]
+        lim = self.tol * (1.0 - 1e-9)
+        for s in (near[:-1], near[1:]):  # the segment nearest either end
+            out |= ((self.distance(coords[:-1], s) <= lim)
+                    & (self.distance(coords[1:], s) <= lim))
+        return out & (owner[:-1] == owner[1:])
+
+
+def _filling_batch(lines: np.ndarray, segments: _ServiceSegments
+                   ) -> list[tuple[float, float]]:
+    """Per crack of ``lines``: its sampled length and the part within ``tol`` of the
+    service (:func:`filling_coverage`)."""
+    coords, owner = shapely.get_coordinates(lines, return_index=True)
+    xy, idx = shapely.get_coordinates(shapely.segmentize(lines, CRACK_SAMPLE_STEP),
+                                      return_index=True)
+    # Where each crack vertex sits among the samples: segmentize splits a segment of
+    # length L into max(1, ceil(L / step)) pieces and keeps the vertices exactly.
+    length = np.linalg.norm(np.diff(coords, axis=0), axis=1)
+    pieces = np.maximum(np.ceil(length / CRACK_SAMPLE_STEP), 1).astype(np.int64)
+    pieces[owner[:-1] != owner[1:]] = 1  # from one crack's last vertex to the next's first
+    pos = np.r_[0, np.cumsum(pieces)]
+    inside = np.zeros(len(xy), dtype=bool)
+    if pos[-1] == len(xy) - 1 and np.array_equal(xy[pos], coords):
+        cert = segments.certified(coords, owner)
+        mark = np.zeros(len(xy) + 1, dtype=np.int64)
+        np.add.at(mark, pos[:-1][cert], 1)
+        np.add.at(mark, pos[1:][cert] + 1, -1)
+        inside = np.cumsum(mark[:-1]) > 0
+    todo = np.flatnonzero(~inside)
+    for k in range(0, len(todo), FILLING_BATCH):
+        part = todo[k:k + FILLING_BATCH]
+        inside[part[segments.within(xy[part])]] = True
+    # Weights as each crack alone: half of each neighbouring sample gap.
+    gap = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    gap[idx[:-1] != idx[1:]] = 0.0
+    w = np.zeros(len(xy))
+    w[:-1] += gap / 2
+    w[1:] += gap / 2
+    cut = np.flatnonzero(idx[:-1] != idx[1:]) + 1
+    return [(float(wc.sum()), float(wc[ic].sum()))
+            for wc, ic in zip(np.split(w, cut), np.split(inside, cut), strict=True)]
 
 
 def count_crossings(a: np.ndarray, b: np.ndarray) -> int:
