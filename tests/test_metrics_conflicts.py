@@ -1,4 +1,4 @@
-"""metrics.conflicts and filling_coverage: the STRtree-filtered versions equal the direct ones."""
+"""metrics: conflicts, filling and sensor coverage; the fast versions equal the direct ones."""
 
 from __future__ import annotations
 
@@ -10,7 +10,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import MultiLineString
 
-from doublecover.metrics import CRACK_SAMPLE_STEP, conflicts, count_crossings, filling_coverage
+import doublecover.metrics as metrics
+from doublecover.metrics import (
+    CRACK_SAMPLE_STEP,
+    conflicts,
+    count_crossings,
+    filling_coverage,
+    sensor_coverage,
+)
 from doublecover.trajectory import Mode, RobotPath, Segment
 from strategies import small_polylines
 
@@ -96,3 +103,23 @@ def test_filling_coverage_certified_segments_answer_as_every_sample(service, noi
         cracks.append(dense + rng.normal(0.0, noise * tol / 2, dense.shape))
     geom = MultiLineString(cracks)
     assert filling_coverage(robots, geom, tol) == _filling_against_the_whole_path(robots, geom, tol)
+
+
+@settings(max_examples=60, deadline=None)
+@given(robots=teams(), r=st.sampled_from([0.05, 0.2, 0.6]), chunk=st.integers(1, 5))
+def test_sensor_coverage_in_pieces_is_the_whole_paths_area(robots, r, chunk):
+    """Large plans buffer their paths in pieces of ``COVERAGE_CHUNK`` segments: the covered
+    area is the whole paths' but for the polygonal arcs where the pieces meet."""
+    if not any(p.segments for p in robots):
+        return
+    site = shapely.box(-1.0, -1.0, 2.0, 2.0)
+    whole = sensor_coverage(robots, site, r)
+    old = metrics.COVERAGE_CHUNK_ABOVE, metrics.COVERAGE_CHUNK
+    metrics.COVERAGE_CHUNK_ABOVE, metrics.COVERAGE_CHUNK = 0, chunk
+    try:
+        pieces = sensor_coverage(robots, site, r)
+    finally:
+        metrics.COVERAGE_CHUNK_ABOVE, metrics.COVERAGE_CHUNK = old
+    # The arcs are inscribed polygons of 16 segments a quarter: at a cut they can
+    # differ from the whole path's by a sliver under r^2 (1 - cos(pi / 32)) each.
+    assert abs(pieces - whole) <= 1e-2 * r * r / site.area * sum(len(p.xy()) for p in robots)

@@ -88,11 +88,25 @@ def sensor_coverage(robots: tuple[RobotPath, ...], workspace, r: float) -> float
     On a site with obstacles pass S (W minus the obstacles,
     :attr:`Scenario.sensing_region`): the free space is what must be sensed.
     """
-    lines = [LineString(p.xy()) for p in robots if p.segments]
-    if not lines:
+    paths = [p.xy() for p in robots if p.segments]
+    if not paths:
         return 0.0
-    covered = shapely.union_all(shapely.buffer(lines, r, quad_segs=16))
+    if sum(len(xy) for xy in paths) > COVERAGE_CHUNK_ABOVE:
+        # GEOS buffers a long boustrophedon path superlinearly (its offset curve
+        # crosses itself at every lane): buffer pieces of COVERAGE_CHUNK segments
+        # and union them (10.4 -> 2.0 s on a 1,000x plan; the same area but for
+        # the polygonal arcs at the cuts).
+        paths = [xy[k:k + COVERAGE_CHUNK + 1] for xy in paths
+                 for k in range(0, max(len(xy) - 1, 1), COVERAGE_CHUNK)]
+    covered = shapely.union_all(shapely.buffer([LineString(xy) for xy in paths], r,
+                                               quad_segs=16))
     return float(covered.intersection(workspace).area / workspace.area)
+
+
+#: Path vertices above which :func:`sensor_coverage` buffers the paths in pieces.
+COVERAGE_CHUNK_ABOVE = 20_000
+#: Segments per piece of :func:`sensor_coverage` on large plans.
+COVERAGE_CHUNK = 64
 
 
 def filling_coverage(robots: tuple[RobotPath, ...], cracks: MultiLineString, tol: float) -> float:
