@@ -396,3 +396,80 @@ def test_the_robot_with_the_least_progress_is_never_held(n: int, seed: int) -> N
         progress = np.round(progress[0], 1) + rng.integers(0, 3, n) * 0.01
     least = int(np.argmin(progress))
     assert gates.allows(least, progress)
+
+
+def _reference_timeline(path: RobotPath, robot: RobotParams):
+    """Knot times segment by segment with numpy, as Timeline.of computed them before its
+    compiled kernel: cumulative arc length over speed, waits as [0, duration]."""
+    ts, t0, moving = [], 0.0, []
+    for seg in path.segments:
+        if seg.mode is Mode.WAIT:
+            t_seg = np.array([0.0, seg.wait])
+        else:
+            step = np.linalg.norm(np.diff(seg.xy, axis=0), axis=1)
+            t_seg = np.concatenate([[0.0], np.cumsum(step)]) / seg.speed(robot)
+            if seg.length > 0:
+                moving.append((t0, t0 + float(t_seg[-1])))
+        ts.append(t0 + t_seg)
+        t0 += float(t_seg[-1])
+    dep = moving[0][0] if moving else t0
+    arr = moving[-1][1] if moving else t0
+    return np.concatenate(ts), dep, arr
+
+
+@settings(max_examples=80, deadline=None)
+@given(parts=st.lists(st.tuples(st.sampled_from(list(Mode)), st.integers(1, 6),
+                                st.floats(0.0, 30.0), st.booleans()), min_size=1, max_size=8),
+       seed=st.integers(0, 2**16))
+def test_timeline_knots_equal_the_segment_by_segment_sums(parts, seed):
+    """The kernel gives the very floats of the per-segment sums (waits, zero-length
+    segments and repeated points included), and the same departure and arrival."""
+    rng = np.random.default_rng(seed)
+    segs, last = [], np.zeros(2)
+    for mode, n, wait, still in parts:
+        if mode is Mode.WAIT:
+            segs.append(Segment.waiting(last, wait))
+            continue
+        steps = np.zeros((n, 2)) if still else rng.normal(0.0, 0.7, (n, 2))
+        xy = np.vstack([last, last + np.cumsum(steps, axis=0)])
+        segs.append(Segment(mode, xy))
+        last = xy[-1]
+    path, robot = RobotPath(tuple(segs)), RobotParams()
+    line = Timeline.of(path, robot)
+    t, dep, arr = _reference_timeline(path, robot)
+    assert np.array_equal(line.t, t) and (line.departure, line.arrival) == (dep, arr)
+    assert np.array_equal(line.xy, np.vstack([s.xy for s in segs]))
+
+
+def _every_sample_conflicts(robots, robot, distance, dt=0.1):
+    """Close approaches from every pair's distance at every sample (no window filter)."""
+    from doublecover.schedule.timing import Conflict, Exempt, _grid, _runs, depot_points, timelines
+
+    lines, grid = timelines(robots, robot), _grid(robots, robot, dt)
+    exempt = Exempt(depot_points(robots, distance))
+    pos = [ln.at(grid) for ln in lines]
+    free = [exempt.mask(ln, grid, p) for ln, p in zip(lines, pos, strict=True)]
+    out = []
+    for i in range(len(robots)):
+        for j in range(i + 1, len(robots)):
+            dist = np.linalg.norm(pos[i] - pos[j], axis=1)
+            for a, b in _runs((dist < distance) & ~free[i] & ~free[j]):
+                out.append(Conflict((i, j), float(grid[a]), float(grid[b - 1]),
+                                    float(dist[a:b].min())))
+    return sorted(out, key=lambda c: (c.t_start, c.robots))
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(2, 4), seed=st.integers(0, 2**16), distance=st.sampled_from([0.2, 0.5, 1.5]))
+def test_timed_conflicts_window_filter_misses_nothing(n, seed, distance):
+    """Random walks long enough for many filter windows: the same conflicts as measuring
+    every pair at every sample."""
+    rng = np.random.default_rng(seed)
+    robots = []
+    for _ in range(n):
+        xy = rng.uniform(0, 3, 2) + np.cumsum(rng.normal(0.0, 0.4, (rng.integers(5, 40), 2)),
+                                              axis=0)
+        robots.append(RobotPath((Segment(Mode.EXPLORE, xy),)))
+    robots = tuple(robots)
+    assert timed_conflicts(robots, ROBOT, distance=distance) == _every_sample_conflicts(
+        robots, ROBOT, distance)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from doublecover.errors import InvalidScenarioError
@@ -106,25 +107,15 @@ class Timeline:
 
     @classmethod
     def of(cls, path: RobotPath, robot: RobotParams) -> Timeline:
-        ts, pts = [], []
-        t0 = 0.0
-        moving: list[tuple[float, float]] = []
-        for seg in path.segments:
-            if seg.mode is Mode.WAIT:
-                t_seg = np.array([0.0, seg.wait])
-            else:
-                step = np.linalg.norm(np.diff(seg.xy, axis=0), axis=1)
-                t_seg = np.concatenate([[0.0], np.cumsum(step)]) / seg.speed(robot)
-                if seg.length > 0:
-                    moving.append((t0, t0 + float(t_seg[-1])))
-            ts.append(t0 + t_seg)
-            pts.append(seg.xy)
-            t0 += float(t_seg[-1])
-        if not ts:
+        segs = path.segments
+        if not segs:
             return cls(np.zeros(1), np.zeros((1, 2)), 0.0, 0.0)
-        dep = moving[0][0] if moving else t0
-        arr = moving[-1][1] if moving else t0
-        return cls(np.concatenate(ts), np.vstack(pts), dep, arr)
+        xy = np.vstack([seg.xy for seg in segs])
+        counts = np.array([len(seg.xy) for seg in segs], dtype=np.int64)
+        waits = np.array([seg.wait if seg.mode is Mode.WAIT else -1.0 for seg in segs])
+        speeds = np.array([seg.speed(robot) for seg in segs])
+        t, dep, arr = _knot_times(xy, counts, waits, speeds)
+        return cls(t, xy, dep, arr)
 
     @property
     def end(self) -> float:
@@ -141,6 +132,46 @@ class Timeline:
         """Before departure or after arrival, (T,) bool."""
         times = np.asarray(times, dtype=float)
         return (times < self.departure) | (times >= self.arrival)
+
+
+@numba.njit(cache=True)
+def _knot_times(xy: np.ndarray, counts: np.ndarray, waits: np.ndarray, speeds: np.ndarray
+                ) -> tuple[np.ndarray, float, float]:  # pragma: no cover - compiled
+    """Knot times of segments laid end to end (``waits`` < 0: a driven segment), and the
+    first and last moving instants.
+
+    Each driven segment's times are its running arc length over its speed from the
+    segment's start (the sums in order, as ``np.cumsum`` adds them), a wait's are 0 and
+    its duration; a segment starts when the one before ends.
+    """
+    t = np.empty(len(xy))
+    t0 = 0.0
+    dep = arr = -1.0
+    at = 0
+    for k in range(len(counts)):
+        n = counts[k]
+        if waits[k] >= 0.0:
+            t[at] = t0 + 0.0
+            t[at + 1] = t0 + waits[k]
+            t0 += waits[k]
+        else:
+            acc = 0.0
+            t[at] = t0 + 0.0 / speeds[k]
+            for i in range(1, n):
+                dx = xy[at + i, 0] - xy[at + i - 1, 0]
+                dy = xy[at + i, 1] - xy[at + i - 1, 1]
+                acc += np.sqrt(dx * dx + dy * dy)
+                t[at + i] = t0 + acc / speeds[k]
+            end = acc / speeds[k]
+            if acc > 0.0:
+                if dep < 0.0:
+                    dep = t0
+                arr = t0 + end
+            t0 += end
+        at += n
+    if dep < 0.0:
+        dep = arr = t0
+    return t, dep, arr
 
 
 def timelines(plan_robots: tuple[RobotPath, ...], robot: RobotParams) -> list[Timeline]:
@@ -224,17 +255,41 @@ def timed_conflicts(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     exempt = Exempt(depot_points(robots, distance))
     pos = [ln.at(grid) for ln in lines]
     free = [exempt.mask(ln, grid, p) for ln, p in zip(lines, pos, strict=True)]
+    boxes = [_window_boxes(p) for p in pos]
+    # A window where the two robots' boxes are farther apart than ``distance`` (with
+    # a margin above rounding) holds no close sample: only the others are measured.
+    far = distance * (1.0 + 1e-9) + 1e-12
     out = []
     for i in range(len(robots)):
         for j in range(i + 1, len(robots)):
             if not robots[i].segments or not robots[j].segments:
                 continue
-            dist = np.linalg.norm(pos[i] - pos[j], axis=1)
+            (lo_i, hi_i), (lo_j, hi_j) = boxes[i], boxes[j]
+            gap = np.maximum(lo_j - hi_i, lo_i - hi_j).max(axis=1)
+            near = np.flatnonzero(gap <= far)
+            if not len(near):
+                continue
+            at = (near[:, None] * _WINDOW + np.arange(_WINDOW)).ravel()
+            at = at[at < len(grid)]
+            dist = np.full(len(grid), np.inf)
+            dist[at] = np.linalg.norm(pos[i][at] - pos[j][at], axis=1)
             close = (dist < distance) & ~free[i] & ~free[j]
             for a, b in _runs(close):
                 out.append(Conflict((i, j), float(grid[a]), float(grid[b - 1]),
                                     float(dist[a:b].min())))
     return sorted(out, key=lambda c: (c.t_start, c.robots))
+
+
+#: Samples per window of :func:`timed_conflicts`' pair filter.
+_WINDOW = 256
+
+
+def _window_boxes(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding boxes (lower, upper corners) of ``pos`` in windows of :data:`_WINDOW` samples."""
+    n = max(1, -(-len(pos) // _WINDOW))
+    pad = np.concatenate([pos, np.repeat(pos[-1:], n * _WINDOW - len(pos), axis=0)])
+    win = pad.reshape(n, _WINDOW, 2)
+    return win.min(axis=1), win.max(axis=1)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
