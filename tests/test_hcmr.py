@@ -10,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import doublecover.routing.hcmr.cms as cms_module
 from doublecover.cracks.generator import generate_crack_network
 from doublecover.graphs import TRANSIT, tour_is_eulerian
 from doublecover.pipeline import prepare
@@ -268,6 +269,40 @@ def test_deep_instance_has_no_recursion_limit():
         assert sorted(seq) == list(range(len(comp.segments)))
     tour = back_propagate(None, t, [comp.segments[k] for k in res.sequences[0]])
     assert tour_is_eulerian(sim, tour)
+
+
+def _stranded_transit() -> nx.MultiGraph:
+    """A cell 2-cycle (0, 1), a crack triangle (1, 2, 3) on it, a transit 2-3 between
+    the triangle's crack-only vertices and a crack 4-0 sticking out on the left."""
+    g = nx.MultiGraph()
+    for n, xy in enumerate([(0, 0), (1, 0), (2, 1), (2, -1), (-1, 0)]):
+        g.add_node(n, pos=np.array(xy, dtype=float))
+    for eid, (u, v, kind) in enumerate([(0, 1, "cell"), (0, 1, "cell"), (1, 2, "crack"),
+                                        (2, 3, "crack"), (3, 1, "crack"), (2, 3, TRANSIT),
+                                        (4, 0, "crack")]):
+        g.add_edge(u, v, id=eid, kind=kind)
+    return g
+
+
+def test_cms_skips_the_runs_of_a_component_with_a_stranded_bridge(monkeypatch):
+    """The transit touches no other bridge and no cell vertex: it is never admissible, so
+    no run can complete.  CMS skips the runs (no expansion) and answers as if it had run
+    them all: the same relaxed order and the same draws from the rng."""
+    sim = _stranded_transit()
+    t = EdgeTable.of(sim)
+    cycles = disjoint_cycle_basis(sim, table=t)
+    hier = Hierarchy(tuple(0 for _ in cycles), tuple(None for _ in cycles),
+                     (tuple(range(len(cycles))),), ())
+    (comp,) = hierarchical_components(None, cycles, hier, table=t)
+    assert sorted(s.kind for s in comp.segments) == ["bridge", "bridge", "cycle", "cycle"]
+    skip_rng, full_rng = np.random.default_rng(5), np.random.default_rng(5)
+    skipped = cyclic_merging_search(t, comp, rng=skip_rng)
+    monkeypatch.setattr(cms_module._Search, "has_stranded_bridge", lambda self, first: False)
+    full = cyclic_merging_search(t, comp, rng=full_rng)
+    assert full.relaxed and full.expansions > 0
+    assert skipped.relaxed and skipped.expansions == 0
+    assert skipped.sequences == full.sequences
+    assert skip_rng.random() == full_rng.random()
 
 
 # ------------------------------------------------- the baselines' plans as candidates

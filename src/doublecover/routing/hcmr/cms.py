@@ -199,6 +199,22 @@ class _Search:
         self._cell_nodes: dict[int, int] = {}  # vertex -> visited cycles' cells at it
         self._ranks: dict[int, list[int]] = {}  # last segment -> successor ranks (this run)
 
+    def has_stranded_bridge(self, first: int) -> bool:
+        """Whether some bridge (not ``first``) can never be admissible, so that no run can
+        complete: a bridge needs one of its vertices on a visited bridge or on a visited
+        cycle's cell, and even with every other segment visited none of its vertices is."""
+        bridge_at: dict[int, int] = {}
+        cells: set[int] = set()
+        for k, sg in enumerate(self.segs):
+            if self._is_bridge[k]:
+                for x in sg.nodes:
+                    bridge_at[x] = bridge_at.get(x, 0) + 1
+            else:
+                cells |= self.cells_at[k]
+        return any(self._is_bridge[k] and k != first
+                   and not any(bridge_at[x] > 1 or x in cells for x in sg.nodes)
+                   for k, sg in enumerate(self.segs))
+
     def _update(self, k: int, step: int) -> None:
         touch, visited, frontier = self._touch, self._visited, self._frontier
         if step > 0:
@@ -373,10 +389,15 @@ def cyclic_merging_search(table: EdgeTable, component: Component, *,
     xs = np.array([s.x for s in segs])
     scale = float(np.std(xs)) / max(1.0, np.sqrt(n)) if n > 1 else 1.0
     search = _Search(table, segs)
+    # A stranded bridge makes every run fail after its whole budget (a third of the
+    # failing components of dense maps): skip the runs, not their draws from rng.
+    hopeless = search.has_stranded_bridge(first)
     found: list[tuple[int, ...]] = []
     total = 0
     for run in range(max(1, n_restarts)):
         noise = np.zeros(n) if run == 0 else rng.normal(0.0, jitter * scale, n)
+        if hopeless:
+            continue
         search.budget = max_expansions
         # The sweep-order run enumerates up to max_per_component sequences;
         # the jittered restarts keep their first one each.
