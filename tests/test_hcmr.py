@@ -297,12 +297,54 @@ def test_cms_skips_the_runs_of_a_component_with_a_stranded_bridge(monkeypatch):
     assert sorted(s.kind for s in comp.segments) == ["bridge", "bridge", "cycle", "cycle"]
     skip_rng, full_rng = np.random.default_rng(5), np.random.default_rng(5)
     skipped = cyclic_merging_search(t, comp, rng=skip_rng)
-    monkeypatch.setattr(cms_module._Search, "has_stranded_bridge", lambda self, first: False)
+    monkeypatch.setattr(cms_module._Search, "unreachable", lambda self, first: False)
     full = cyclic_merging_search(t, comp, rng=full_rng)
     assert full.relaxed and full.expansions > 0
     assert skipped.relaxed and skipped.expansions == 0
     assert skipped.sequences == full.sequences
     assert skip_rng.random() == full_rng.random()
+
+
+@st.composite
+def _small_work_graphs(draw):
+    """Random multigraphs of cell, crack and transit edges on up to 7 vertices."""
+    n = draw(st.integers(3, 7))
+    g = nx.MultiGraph()
+    for v in range(n):
+        g.add_node(v, pos=np.array([float(v), float(draw(st.integers(-2, 2)))]))
+    edges = draw(st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1),
+                                    st.sampled_from(["cell", "crack", TRANSIT])),
+                          min_size=2, max_size=12))
+    for eid, (u, v, kind) in enumerate((u, v, k) for u, v, k in edges if u != v):
+        g.add_edge(u, v, id=eid, kind=kind)
+    return g
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(g=_small_work_graphs())
+def test_cms_unreachable_segments_mean_no_run_completes(g):
+    """Soundness of the closure: whenever it finds a segment no run can admit, an
+    exhaustive search (budget far above these components' size) finds no sequence."""
+    if g.number_of_edges() == 0:
+        return
+    g = nx.convert_node_labels_to_integers(g)
+    for i, (u, v, k) in enumerate(g.edges(keys=True)):
+        g.edges[u, v, k]["id"] = i
+    t = EdgeTable.of(g)
+    cycles = disjoint_cycle_basis(g, table=t)
+    hier = Hierarchy(tuple(0 for _ in cycles), tuple(None for _ in cycles),
+                     (tuple(range(len(cycles))),), ())
+    for comp in hierarchical_components(None, cycles, hier, table=t):
+        segs = comp.segments
+        pool = [k for k, sg in enumerate(segs) if sg.kind == "bridge"] or list(range(len(segs)))
+        first = min(pool, key=lambda k: (min(float(t.pos[x][0]) for x in segs[k].nodes),
+                                         segs[k].y, k))
+        search = cms_module._Search(t, segs)
+        if not search.unreachable(first):
+            continue
+        search.budget, search.want, search.found = 10**6, 1, []
+        search.run(first, np.array([sg.x for sg in segs]))
+        assert search.found == []
 
 
 # ------------------------------------------------- the baselines' plans as candidates

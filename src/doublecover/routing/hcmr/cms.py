@@ -199,21 +199,44 @@ class _Search:
         self._cell_nodes: dict[int, int] = {}  # vertex -> visited cycles' cells at it
         self._ranks: dict[int, list[int]] = {}  # last segment -> successor ranks (this run)
 
-    def has_stranded_bridge(self, first: int) -> bool:
-        """Whether some bridge (not ``first``) can never be admissible, so that no run can
-        complete: a bridge needs one of its vertices on a visited bridge or on a visited
-        cycle's cell, and even with every other segment visited none of its vertices is."""
-        bridge_at: dict[int, int] = {}
-        cells: set[int] = set()
-        for k, sg in enumerate(self.segs):
-            if self._is_bridge[k]:
-                for x in sg.nodes:
-                    bridge_at[x] = bridge_at.get(x, 0) + 1
+    def unreachable(self, first: int) -> bool:
+        """Whether some segment can never be admitted after ``first``, so no run can complete.
+
+        A closure over-approximates what any DFS could ever visit: from ``first``, add
+        every segment that would be admissible against *all* segments added so far
+        (a bridge: one of its vertices on an added bridge or an added cycle's cell; a
+        cycle: a vertex on an added cycle, or a cell vertex on an added bridge).  Each
+        rule of :meth:`admissible` implies its closure rule, and the closure rules only
+        grow with the set, so a segment the closure never adds is never admissible.
+        A worklist over shared vertices keeps it linear in the component.
+        """
+        segs, is_bridge, cells_at = self.segs, self._is_bridge, self.cells_at
+        added = [False] * len(segs)
+        bridge_at: set[int] = set()  # vertices of added bridges
+        cell_at: set[int] = set()  # cell vertices of added cycles
+        cycle_at: set[int] = set()  # vertices of added cycles
+
+        def admit(k: int) -> None:
+            added[k] = True
+            if is_bridge[k]:
+                bridge_at.update(segs[k].nodes)
             else:
-                cells |= self.cells_at[k]
-        return any(self._is_bridge[k] and k != first
-                   and not any(bridge_at[x] > 1 or x in cells for x in sg.nodes)
-                   for k, sg in enumerate(self.segs))
+                cell_at.update(cells_at[k])
+                cycle_at.update(segs[k].nodes)
+
+        admit(first)
+        todo = [first]
+        while todo:
+            for j in self._adj[todo.pop()]:
+                if added[j]:
+                    continue
+                nodes = segs[j].nodes
+                if (any(x in bridge_at or x in cell_at for x in nodes) if is_bridge[j]
+                        else not nodes.isdisjoint(cycle_at)
+                        or not cells_at[j].isdisjoint(bridge_at)):
+                    admit(j)
+                    todo.append(j)
+        return not all(added)
 
     def _update(self, k: int, step: int) -> None:
         touch, visited, frontier = self._touch, self._visited, self._frontier
@@ -389,9 +412,9 @@ def cyclic_merging_search(table: EdgeTable, component: Component, *,
     xs = np.array([s.x for s in segs])
     scale = float(np.std(xs)) / max(1.0, np.sqrt(n)) if n > 1 else 1.0
     search = _Search(table, segs)
-    # A stranded bridge makes every run fail after its whole budget (a third of the
-    # failing components of dense maps): skip the runs, not their draws from rng.
-    hopeless = search.has_stranded_bridge(first)
+    # A segment no run can ever admit makes every run fail after its whole budget (5 of
+    # 6 failing components of a dense map): skip the runs, not their draws from rng.
+    hopeless = search.unreachable(first)
     found: list[tuple[int, ...]] = []
     total = 0
     for run in range(max(1, n_restarts)):
