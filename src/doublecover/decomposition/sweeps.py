@@ -30,6 +30,9 @@ def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
     xs = xs[(xs >= lo_x) & (xs <= hi_x)]
     step = 1e-9 * max(1.0, abs(hi_x))
     right = p[0] < q[0]
+    # The four hops between two lanes (both orientations of each) pass the same
+    # abscissae: each slice is cut from the polygon once per cell.
+    slices = cell.memo.setdefault("slices", {})
     out = []
     for x in xs if right else xs[::-1]:
         for xx in ((x - step, x + step) if right else (x + step, x - step)):
@@ -37,7 +40,9 @@ def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
                 continue  # p's and q's own abscissae: they are on the slice already
             t = (xx - p[0]) / (q[0] - p[0])
             y = p[1] + t * (q[1] - p[1])
-            sl = slice_of(cell.polygon, float(xx))
+            sl = slices.get(xx, False)
+            if sl is False:
+                sl = slices[xx] = slice_of(cell.polygon, float(xx))
             if sl is None:
                 continue
             out.append(np.array([xx, min(max(y, sl[0]), sl[1])]))
