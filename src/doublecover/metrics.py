@@ -230,12 +230,13 @@ def _filling_batch(lines: np.ndarray, segments: _ServiceSegments
         part = todo[k:k + FILLING_BATCH]
         inside[part[segments.within(xy[part])]] = True
     # Weights as each crack alone: half of each neighbouring sample gap.
+    between = idx[:-1] != idx[1:]  # from one crack's last sample to the next's first
     gap = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    gap[idx[:-1] != idx[1:]] = 0.0
+    gap[between] = 0.0
     w = np.zeros(len(xy))
     w[:-1] += gap / 2
     w[1:] += gap / 2
-    cut = np.flatnonzero(idx[:-1] != idx[1:]) + 1
+    cut = np.flatnonzero(between) + 1
     return [(float(wc.sum()), float(wc[ic].sum()))
             for wc, ic in zip(np.split(w, cut), np.split(inside, cut), strict=True)]
 
