@@ -69,6 +69,25 @@ def footprint(lane: np.ndarray, r: float) -> shapely.Geometry:
     return lane_geometry(lane).buffer(r, quad_segs=QUAD_SEGS)
 
 
+class _Footprints:
+    """Footprints at ``R_CHECK r``, each lane's buffered once.
+
+    One layout's coverage checks and set cover see the same lanes again and
+    again (every repair round, then both pruning orders).
+    """
+
+    def __init__(self, r: float) -> None:
+        self.r = R_CHECK * r
+        self._memo: dict[bytes, shapely.Geometry] = {}
+
+    def __call__(self, lane: np.ndarray) -> shapely.Geometry:
+        key = lane.tobytes()
+        geom = self._memo.get(key)
+        if geom is None:
+            geom = self._memo[key] = footprint(lane, self.r)
+        return geom
+
+
 def clip_lanes(workspace: Polygon, lanes: Lanes) -> Lanes:
     """Lanes clipped to W itself.
 
@@ -227,40 +246,60 @@ def prune_shared(lane_sets: Sequence[Lanes], free: shapely.Geometry, *, r: float
     the lanes' own construction, so a removal never opens a gap that a
     polygonal r-buffer check would see.
     """
-    r_chk = R_CHECK * r
-    # The polygonal footprint is inscribed in its disc: trim to its inner radius.
-    r_in = r_chk * math.cos(math.pi / (4 * QUAD_SEGS))
     flat = [(c, ln) for c, lanes in enumerate(lane_sets) for ln in lanes]
     if len(flat) < 2 and not trim:
         return list(lane_sets)
-    lanes = [ln for _, ln in flat]
-    geoms = [footprint(ln, r_chk) for ln in lanes]
-    tree = shapely.STRtree(geoms)
-    alive = np.ones(len(flat), dtype=bool)
-    shapely.prepare(free)
-    sign = -1.0 if longest_first else 1.0
-    for i in sorted(range(len(flat)), key=lambda i: (sign * lane_length(lanes[i]), i)):
+    return _Cover(lane_sets, free, _Footprints(r)).prune(trim=trim, longest_first=longest_first)
+
+
+class _Cover:
+    """The lanes of a layout, their footprints and what each senses of A_w.
+
+    A lane is only trimmed at its own turn of :meth:`prune`, so what its
+    untrimmed footprint senses of A_w is the same for every order: computed
+    once here, it serves both orders that :func:`site_lanes` tries.
+    """
+
+    def __init__(self, lane_sets: Sequence[Lanes], free: shapely.Geometry,
+                 fp: _Footprints) -> None:
+        self.lane_sets = lane_sets
+        self.fp = fp
+        # The polygonal footprint is inscribed in its disc: trim to its inner radius.
+        self.r_in = fp.r * math.cos(math.pi / (4 * QUAD_SEGS))
+        self.cells = [c for c, lanes in enumerate(lane_sets) for _ in lanes]
+        self.lanes = [ln for lanes in lane_sets for ln in lanes]
+        self.geoms = [fp(ln) for ln in self.lanes]
+        shapely.prepare(free)
         # Clipping A_w to the footprint's box first keeps the overlay small.
-        own = geoms[i].intersection(shapely.clip_by_rect(free, *geoms[i].bounds))
-        if own.area <= 0.0:
-            alive[i] = False
-            continue
-        need = own
-        for j in tree.query(geoms[i]):
-            if j != i and alive[j]:
-                need = need.difference(geoms[j])
-                if need.area <= 1e-9 * own.area:
-                    break
-        if need.area <= 1e-9 * own.area:
-            alive[i] = False
-        elif trim:
-            lanes[i] = _trimmed(lanes[i], need, r_in)
-            geoms[i] = footprint(lanes[i], r_chk)
-    out: list[list[np.ndarray]] = [[] for _ in lane_sets]
-    for (c, _), ln, keep in zip(flat, lanes, alive, strict=True):
-        if keep:
-            out[c].append(ln)
-    return [tuple(ls) for ls in out]
+        self.owns = [g.intersection(shapely.clip_by_rect(free, *g.bounds)) for g in self.geoms]
+
+    def prune(self, *, trim: bool, longest_first: bool) -> list[Lanes]:
+        """The greedy set cover in one order (see :func:`prune_shared`)."""
+        lanes, geoms = list(self.lanes), list(self.geoms)
+        tree = shapely.STRtree(geoms)
+        alive = np.ones(len(lanes), dtype=bool)
+        sign = -1.0 if longest_first else 1.0
+        for i in sorted(range(len(lanes)), key=lambda i: (sign * lane_length(lanes[i]), i)):
+            own = self.owns[i]
+            if own.area <= 0.0:
+                alive[i] = False
+                continue
+            need = own
+            for j in tree.query(geoms[i]):
+                if j != i and alive[j]:
+                    need = need.difference(geoms[j])
+                    if need.area <= 1e-9 * own.area:
+                        break
+            if need.area <= 1e-9 * own.area:
+                alive[i] = False
+            elif trim:
+                lanes[i] = _trimmed(lanes[i], need, self.r_in)
+                geoms[i] = self.fp(lanes[i])
+        out: list[list[np.ndarray]] = [[] for _ in self.lane_sets]
+        for c, ln, keep in zip(self.cells, lanes, alive, strict=True):
+            if keep:
+                out[c].append(ln)
+        return [tuple(ls) for ls in out]
 
 
 def _trimmed(lane: np.ndarray, need: shapely.Geometry, r: float) -> np.ndarray:
@@ -311,10 +350,10 @@ def _candidates(cells: Sequence[Polygon], lines: np.ndarray, r: float, h: float
     return out
 
 
-def _unsensed(cells: Sequence[Polygon], lane_sets: Sequence[Sequence[np.ndarray]], r: float
-              ) -> list[shapely.Geometry]:
+def _unsensed(cells: Sequence[Polygon], lane_sets: Sequence[Sequence[np.ndarray]],
+              fp: _Footprints) -> list[shapely.Geometry]:
     """Per cell: the part of it that no lane of any cell senses (checked at ``R_CHECK r``)."""
-    geoms = [footprint(ln, R_CHECK * r) for lanes in lane_sets for ln in lanes]
+    geoms = [fp(ln) for lanes in lane_sets for ln in lanes]
     tree = shapely.STRtree(geoms)
     out = []
     for poly in cells:
@@ -347,16 +386,16 @@ def _repair_lanes(poly: Polygon, rest: shapely.Geometry, r: float, h: float
 
 
 def _cover(cells: Sequence[Polygon], lane_sets: list[list[np.ndarray]], r: float, h: float,
-           h_max: float) -> list[list[np.ndarray]]:
+           h_max: float, fp: _Footprints) -> list[list[np.ndarray]]:
     """Add lanes until every cell is sensed: local repairs, then the cell's own lanes."""
     for _ in range(REPAIR_ROUNDS):
-        rests = _unsensed(cells, lane_sets, r)
+        rests = _unsensed(cells, lane_sets, fp)
         todo = [k for k, g in enumerate(rests) if not g.is_empty]
         if not todo:
             return lane_sets
         for k in todo:
             lane_sets[k] = lane_sets[k] + _repair_lanes(cells[k], rests[k], r, h)
-    rests = _unsensed(cells, lane_sets, r)
+    rests = _unsensed(cells, lane_sets, fp)
     for k, g in enumerate(rests):
         if not g.is_empty:
             lane_sets[k] = lane_sets[k] + list(cell_lanes(cells[k], r=r, h_max=h_max))
@@ -402,9 +441,10 @@ def reach_lanes(region: Polygon, part: shapely.Geometry, *, r: float, h: float
 
 
 def _reach_outside(cells: Sequence[Polygon], lane_sets: list[list[np.ndarray]],
-                   free: shapely.Geometry, r: float, h: float) -> list[list[np.ndarray]]:
+                   free: shapely.Geometry, r: float, h: float, fp: _Footprints
+                   ) -> list[list[np.ndarray]]:
     """Lanes for what must be sensed outside every cell (obstacles' clearance rings)."""
-    geoms = [footprint(ln, R_CHECK * r) for lanes in lane_sets for ln in lanes]
+    geoms = [fp(ln) for lanes in lane_sets for ln in lanes]
     rest = free.difference(shapely.union_all(geoms)) if geoms else free
     if rest.area <= 1e-9 * free.area:
         return lane_sets
@@ -519,13 +559,13 @@ def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: flo
     for spacing, first in families:
         h = 0.5 * spacing
         lines = first + spacing * np.arange(-1, math.ceil((xmax - first) / spacing) + 2)
-        covered = _cover(cells, _candidates(cells, lines, r, h), r, h, h_max)
+        fp = _Footprints(r)
+        covered = _cover(cells, _candidates(cells, lines, r, h), r, h, h_max, fp)
         if beyond_cells:
-            covered = _reach_outside(cells, covered, free, r, h)
-        sets = [_sorted(ls) for ls in covered]
+            covered = _reach_outside(cells, covered, free, r, h, fp)
+        cover = _Cover([_sorted(ls) for ls in covered], free, fp)
         for longest in (True, False):
-            pruned = [_sorted(ls) for ls in
-                      prune_shared(sets, free, r=r, trim=TRIM, longest_first=longest)]
+            pruned = [_sorted(ls) for ls in cover.prune(trim=TRIM, longest_first=longest)]
             score = _layout_score(pruned)
             if best is None or score < best[0] - 1e-9:
                 best = (score, pruned, spacing, first)
