@@ -86,3 +86,91 @@ def test_neighbour_list_ordering_is_a_permutation_no_longer_than_its_starts(
     assert cost <= ordering._tour_cost(D, *ordering._nearest_neighbour(D, 0, 0)) + 1e-9
     again = ordering.improve_order(D, order, rev)
     assert ordering._tour_cost(D, *again) == pytest.approx(cost, abs=1e-9)
+
+
+def _variant(start: np.ndarray, end: np.ndarray, inner: float):
+    from doublecover.routing.chain import Variant
+
+    v = Variant(start=start, end=end, works=(), hops=())
+    v.__dict__["inner"] = inner  # the cached length of hops the test does not build
+    return v
+
+
+def _or_opt_reference(items, choice):
+    """The item-level or-opt as plain Python (the statement the kernels replaced)."""
+    m, order, var = len(items), list(range(len(items))), list(choice)
+    starts = [np.array([v.start for v in it]) for it in items]
+    ends = [np.array([v.end for v in it]) for it in items]
+    inner = [np.array([v.inner for v in it]) for it in items]
+
+    def dist(a, b):
+        d = a - b
+        return float(np.sqrt(d[0] * d[0] + d[1] * d[1]))
+
+    def rev(it, v):
+        return next((j for j, c in enumerate(it) if np.array_equal(c.start, it[v].end)
+                     and np.array_equal(c.end, it[v].start)), v)
+
+    for _ in range(polish.OR_OPT_PASSES):
+        improved = False
+        for k in list(order):
+            cs = [starts[i][var[i]] for i in range(m)]
+            ce = [ends[i][var[i]] for i in range(m)]
+            pos = order.index(k)
+            prev, nxt = order[pos - 1], order[(pos + 1) % m]
+            gain = (dist(ce[prev], cs[k]) + inner[k][var[k]] + dist(ce[k], cs[nxt])
+                    - dist(ce[prev], cs[nxt]))
+            rest = order[:pos] + order[pos + 1:]
+            best = (np.inf, 0, 0)
+            for g in range(len(rest)):
+                a, b = ce[rest[g]], cs[rest[(g + 1) % len(rest)]]
+                for v in range(len(items[k])):
+                    c = dist(a, starts[k][v]) + inner[k][v] + dist(ends[k][v], b) - dist(a, b)
+                    if c < best[0]:
+                        best = (c, g, v)
+            if best[0] < gain - 1e-9:
+                order = rest[:best[1] + 1] + [k] + rest[best[1] + 1:]
+                var[k] = best[2]
+                improved = True
+        for _ in range(200):  # 2-opt on the item order
+            s = np.array([starts[k][var[k]] for k in order])
+            e = np.array([ends[k][var[k]] for k in order])
+            delta, i, j = polish._best_reversal(s, e)
+            if not delta < -1e-9:
+                break
+            stretch = order[i + 1:j + 1][::-1]
+            for k in stretch:
+                var[k] = rev(items[k], var[k])
+            order = order[:i + 1] + stretch + order[j + 1:]
+            improved = True
+        if not improved:
+            break
+    i0 = order.index(0)
+    return order[i0:] + order[:i0]
+
+
+@settings(max_examples=80, deadline=None)
+@given(m=st.integers(1, 40), seed=st.integers(0, 2**32 - 1), lattice=st.booleans())
+def test_or_opt_kernels_make_the_moves_of_the_plain_statement(m, seed, lattice) -> None:
+    """The numba or-opt pass and 2-opt give the order of the plain-Python statement
+    (random items of one to three variants, reversible ones among them, ties on a
+    lattice), a permutation that keeps item 0 first."""
+    rng = np.random.default_rng(seed)
+    items = []
+    for _ in range(m):
+        s = rng.uniform(0, 10, 2)
+        e = s + rng.normal(0, 1.0, 2)
+        if lattice:
+            s, e = np.round(s), np.round(e)
+        inner = float(rng.uniform(0, 2))
+        it = [_variant(s, e, inner)]
+        if rng.random() < 0.6:
+            it.append(_variant(e.copy(), s.copy(), inner))  # the same item driven backwards
+        if rng.random() < 0.3:
+            s2 = np.round(s + 1.0) if lattice else s + rng.normal(0, 0.5, 2)
+            it.append(_variant(s2, e.copy(), inner + 0.5))
+        items.append(it)
+    choice = [int(rng.integers(len(it))) for it in items]
+    got = polish.or_opt_items(items, choice)
+    assert sorted(got) == list(range(m)) and got[0] == 0
+    assert got == _or_opt_reference(items, choice)

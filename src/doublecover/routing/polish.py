@@ -50,45 +50,82 @@ def or_opt_items(items: list[list[Variant]], choice: list[int]) -> list[int]:
     it between two others in its best variant there, when that shortens the
     closed chain; passes repeat until no move helps.  The variants are then
     chosen again exactly for the new order by the caller.  Each move is
-    priced against every gap at once (O(m) numpy work on arrays kept per
-    item, O(m) memory).
+    priced against every gap at once (:func:`_or_opt_pass`, O(m) work per
+    move and O(m) memory on the variants flattened into arrays).
     """
     m = len(items)
-    order = list(range(m))
-    var = list(choice)
-    starts = [np.array([v.start for v in it]) for it in items]
-    ends = [np.array([v.end for v in it]) for it in items]
-    inner = [np.array([v.inner for v in it]) for it in items]
-    # The chosen variant's start and end of every item (rows: item ids).
-    cur_s = np.array([starts[i][var[i]] for i in range(m)])
-    cur_e = np.array([ends[i][var[i]] for i in range(m)])
+    order = np.arange(m, dtype=np.int64)
+    var = np.array(choice, dtype=np.int64)
+    off = np.zeros(m + 1, dtype=np.int64)
+    off[1:] = np.cumsum([len(it) for it in items])
+    flat = [v for it in items for v in it]
+    S = np.array([v.start for v in flat], dtype=float).reshape(-1, 2)
+    E = np.array([v.end for v in flat], dtype=float).reshape(-1, 2)
+    inner = np.array([v.inner for v in flat], dtype=float)
+    rev = _reverse_table(S, E, off)
     for _ in range(OR_OPT_PASSES):
-        improved = False
-        for k in list(order):
-            pos = order.index(k)
-            prev, nxt = order[pos - 1], order[(pos + 1) % m]
-            pe, ns = cur_e[prev], cur_s[nxt]
-            gain = (_norm(pe - cur_s[k]) + inner[k][var[k]]
-                    + _norm(cur_e[k] - ns) - _norm(pe - ns))
-            rest = np.array(order[:pos] + order[pos + 1:])
-            g, v, cost = best_insertion(cur_e[rest], cur_s[np.roll(rest, -1)], starts[k],
-                                        ends[k], inner[k])
-            if cost < gain - 1e-9:
-                rl = rest.tolist()
-                order = rl[:g + 1] + [k] + rl[g + 1:]
-                var[k] = int(v)
-                cur_s[k], cur_e[k] = starts[k][var[k]], ends[k][var[k]]
-                improved = True
-        order, var, flipped = _two_opt(order, var, items, starts, ends)
-        if flipped:
-            cur_s = np.array([starts[i][var[i]] for i in range(m)])
-            cur_e = np.array([ends[i][var[i]] for i in range(m)])
-        improved = improved or flipped
-        if not improved:
+        improved = _or_opt_pass(order, var, S, E, inner, off)
+        flipped = _two_opt(order, var, S, E, off, rev)
+        if not (improved or flipped):
             break
     # Rotate so that the first item stays first: the chain's start is unchanged.
-    i0 = order.index(0)
-    return order[i0:] + order[:i0]
+    out = order.tolist()
+    i0 = out.index(0)
+    return out[i0:] + out[:i0]
+
+
+@numba.njit(cache=True)
+def _dist(a: np.ndarray, b: np.ndarray) -> float:
+    dx, dy = a[0] - b[0], a[1] - b[1]
+    return float(np.sqrt(dx * dx + dy * dy))
+
+
+@numba.njit(cache=True)
+def _or_opt_pass(order: np.ndarray, var: np.ndarray, S: np.ndarray, E: np.ndarray,
+                 inner: np.ndarray, off: np.ndarray) -> bool:
+    """One or-opt pass of :func:`or_opt_items`, in place on ``order`` and ``var``.
+
+    Items are taken in their order at the start of the pass; item k's
+    variants are rows ``off[k]:off[k + 1]`` of ``S`` (starts), ``E`` (ends)
+    and ``inner``.  An item moves when its best insertion
+    (:func:`best_insertion`) costs more than 1e-9 m less than it saves where
+    it is.  Returns whether any item moved.
+    """
+    m = order.shape[0]
+    cur_s, cur_e = np.empty((m, 2)), np.empty((m, 2))
+    for i in range(m):
+        cur_s[i], cur_e[i] = S[off[i] + var[i]], E[off[i] + var[i]]
+    pos_of = np.empty(m, dtype=np.int64)
+    for p in range(m):
+        pos_of[order[p]] = p
+    n = max(m - 1, 0)
+    rest = np.empty(n, dtype=np.int64)
+    a_end, b_start = np.empty((n, 2)), np.empty((n, 2))
+    improved = False
+    for k in order.copy():
+        pos = pos_of[k]
+        prev, nxt = order[pos - 1 if pos > 0 else m - 1], order[(pos + 1) % m]
+        gain = (_dist(cur_e[prev], cur_s[k]) + inner[off[k] + var[k]]
+                + _dist(cur_e[k], cur_s[nxt]) - _dist(cur_e[prev], cur_s[nxt]))
+        q = 0
+        for p in range(m):
+            if p != pos:
+                rest[q] = order[p]
+                q += 1
+        for g in range(n):
+            a_end[g], b_start[g] = cur_e[rest[g]], cur_s[rest[(g + 1) % n]]
+        lo, hi = off[k], off[k + 1]
+        g, v, cost = best_insertion(a_end, b_start, S[lo:hi], E[lo:hi], inner[lo:hi])
+        if cost < gain - 1e-9:
+            order[:g + 1] = rest[:g + 1]
+            order[g + 1] = k
+            order[g + 2:] = rest[g + 1:]
+            for p in range(m):
+                pos_of[order[p]] = p
+            var[k] = v
+            cur_s[k], cur_e[k] = S[lo + v], E[lo + v]
+            improved = True
+    return improved
 
 
 @numba.njit(cache=True)
@@ -119,17 +156,23 @@ def best_insertion(a_end: np.ndarray, b_start: np.ndarray, starts: np.ndarray,
     return bg, bv, best
 
 
-def _norm(d: np.ndarray) -> float:
-    """``np.linalg.norm(d)`` of a vector, the same arithmetic without its checks (hot loop)."""
-    return float(np.sqrt(d.dot(d)))
+@numba.njit(cache=True)
+def _reverse_table(S: np.ndarray, E: np.ndarray, off: np.ndarray) -> np.ndarray:
+    """Per flattened variant of :func:`or_opt_items`: its item's variant driving it backwards.
 
-
-def _reverse_variant(cands: list[Variant], v: int) -> int:
-    """The variant driving variant ``v``'s geometry backwards (``v`` itself if none)."""
-    for j, c in enumerate(cands):
-        if np.array_equal(c.start, cands[v].end) and np.array_equal(c.end, cands[v].start):
-            return j
-    return v
+    The first variant of the same item whose start is this one's end and whose
+    end is this one's start (exactly), or the variant itself if none.
+    """
+    rev = np.empty(S.shape[0], dtype=np.int64)
+    for k in range(off.shape[0] - 1):
+        for v in range(off[k], off[k + 1]):
+            rev[v] = v - off[k]
+            for j in range(off[k], off[k + 1]):
+                if (S[j, 0] == E[v, 0] and S[j, 1] == E[v, 1]
+                        and E[j, 0] == S[v, 0] and E[j, 1] == S[v, 1]):
+                    rev[v] = j - off[k]
+                    break
+    return rev
 
 
 def _best_reversal(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
@@ -169,23 +212,37 @@ def _reversal_kernel(s_next: np.ndarray, e: np.ndarray, old: np.ndarray
     return best, bi, bj
 
 
-def _two_opt(order: list[int], var: list[int], items: list[list[Variant]],
-             starts: list[np.ndarray], ends: list[np.ndarray], max_moves: int = 200
-             ) -> tuple[list[int], list[int], bool]:
-    """2-opt on the cyclic item order: reverse a stretch (each item driven backwards)."""
+@numba.njit(cache=True)
+def _two_opt(order: np.ndarray, var: np.ndarray, S: np.ndarray, E: np.ndarray,
+             off: np.ndarray, rev: np.ndarray, max_moves: int = 200) -> bool:
+    """2-opt on the cyclic item order, in place: reverse a stretch (each item driven backwards).
+
+    The best reversal (:func:`_reversal_kernel`, priced as :func:`_best_reversal`)
+    is made while it shortens the chain by more than 1e-9 m, at most
+    ``max_moves`` times; ``rev`` is :func:`_reverse_table`.  Returns whether
+    any stretch was reversed.
+    """
+    m = order.shape[0]
+    s, e, s_next = np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2))
+    old = np.empty(m)
     moved = False
     for _ in range(max_moves):
-        s = np.array([starts[k][var[k]] for k in order])
-        e = np.array([ends[k][var[k]] for k in order])
-        delta, i, j = _best_reversal(s, e)
+        for p in range(m):
+            k = order[p]
+            s[p], e[p] = S[off[k] + var[k]], E[off[k] + var[k]]
+        for p in range(m):
+            s_next[p] = s[(p + 1) % m]
+            dx, dy = e[p, 0] - s_next[p, 0], e[p, 1] - s_next[p, 1]
+            old[p] = np.sqrt(dx * dx + dy * dy)
+        delta, i, j = _reversal_kernel(s_next, e, old)
         if not delta < -1e-9:
             break
-        stretch = order[i + 1:j + 1][::-1]
+        stretch = order[i + 1:j + 1][::-1].copy()
         for k in stretch:
-            var[k] = _reverse_variant(items[k], var[k])
-        order = order[:i + 1] + stretch + order[j + 1:]
+            var[k] = rev[off[k] + var[k]]
+        order[i + 1:j + 1] = stretch
         moved = True
-    return order, var, moved
+    return moved
 
 
 def _closed_length(s: np.ndarray, e: np.ndarray, order: list[int], flip: np.ndarray) -> float:
