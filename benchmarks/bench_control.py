@@ -67,7 +67,7 @@ def machine() -> dict[str, str]:
     except OSError:
         rev = "?"
     return {"cpu": str(base["cpu"]), "nproc": str(base["cores"]), "python": str(base["python"]),
-            "casadi": casadi.__version__, "numpy": np.__version__,
+            "casadi": str(getattr(casadi, "__version__", "?")), "numpy": np.__version__,
             "platform": platform.platform(), "commit": rev or "?"}
 
 
