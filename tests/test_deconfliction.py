@@ -199,3 +199,38 @@ def test_hcmr_alternatives_are_built_no_dearer_than_ranked() -> None:
         serviced = sum(s.length for p in built.robots for s in p.segments
                        if s.mode is Mode.SERVICE)
         assert serviced == pytest.approx(service, rel=1e-9), alt.name
+
+
+@pytest.mark.slow
+def test_a_finished_robot_in_a_team_mates_way_is_parked() -> None:
+    """On Gaussian1/s5_90 (N = 3) the lawnmower's robot 0 ends where robot 1 still has to
+    sweep for half a minute: no wait helps (a finished robot never leaves), so the
+    deconfliction parks it beside its end, and the plan has no close approach left."""
+    from doublecover.cli import load_scenario
+    from shared_maps import SKIP_REASON, shared_dir
+
+    root = shared_dir()
+    if root is None:
+        pytest.skip(SKIP_REASON)
+    path = root / "data" / "crackmaps" / "gaussian" / "Gaussian1" / "myCrackGauss_s5_90.mat"
+    sc, _ = load_scenario(path, n_robots=3, workspace=None, scale=None, config=None,
+                          sweep_angle=None)
+    p = plan(sc, planner="lawnmower", deconflict=True)
+    rep = p.info["deconfliction"]
+    assert rep["parks"] >= 1 and rep["unresolved"] == 0
+    assert p.metrics["conflicts_timed"] == 0
+    assert_plan_ok(p)
+
+
+def test_append_park_ends_beside_the_old_end() -> None:
+    from doublecover.schedule import append_park
+
+    path = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),
+                      Segment(Mode.SERVICE, [(1, 0), (2, 0)], crack=[(1, 0), (2, 0)])))
+    q = append_park(path, (2.0, 0.6))
+    assert all(a is b for a, b in zip(q.segments[:-1], path.segments, strict=True))
+    last = q.segments[-1]
+    assert last.mode is Mode.TRANSIT and np.allclose(last.xy, [(2.0, 0.0), (2.0, 0.6)])
+    assert math.isclose(q.length, path.length + 0.6)
+    assert math.isclose(q.duration(ROBOT), path.duration(ROBOT) + 0.6 / ROBOT.v_e)
+    assert append_park(RobotPath(()), (1.0, 1.0)).segments == ()

@@ -19,7 +19,10 @@ straight to a point beside its path, wait there while the other passes, and
 drive back (:func:`insert_pullover`) -- the way out when the yielder's own
 path (its start, a neighbouring lane, its end) lies in the other's way for as
 long as it would have to wait.  A round cap bounds the loop; after it a
-fallback in priority order (robot 0 never waits for a later robot) runs, the
+fallback in priority order (robot 0 never waits for a later robot) runs.  A
+robot whose path ends where another still has to pass (no wait helps: it
+never leaves) is then *parked*: a last transit takes it to a point beside
+its end (:func:`append_park`) and the search completes the rest.  The
 inserted waits are then shortened as far as they stay needed, and anything
 still unresolved is reported, never hidden.
 
@@ -35,7 +38,7 @@ must pass the places they share.
 """
 
 from doublecover.schedule.deconfliction import DeconflictionReport, deconflict
-from doublecover.schedule.edits import insert_pullover, insert_wait, split_segment
+from doublecover.schedule.edits import append_park, insert_pullover, insert_wait, split_segment
 from doublecover.schedule.gates import ProgressGates, progress_gates
 from doublecover.schedule.sampling import SCHEDULE_COLUMNS, Schedule, sample_schedule
 from doublecover.schedule.timing import (
@@ -49,6 +52,7 @@ from doublecover.schedule.timing import (
 
 __all__ = [
     "SCHEDULE_COLUMNS", "Conflict", "DeconflictionReport", "ProgressGates", "Schedule",
+    "append_park",
     "ScheduleSettings", "Timeline", "deconflict", "insert_pullover", "insert_wait", "makespan",
     "progress_gates", "sample_schedule", "schedule_safety_distance", "split_segment",
     "timed_conflicts",

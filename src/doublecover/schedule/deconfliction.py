@@ -11,9 +11,10 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from doublecover.scenario import RobotParams
-from doublecover.schedule.edits import insert_pullover, insert_wait
+from doublecover.schedule.edits import append_park, insert_pullover, insert_wait
 from doublecover.schedule.timing import (
     Conflict,
+    DeconflictionReport,
     Exempt,
     ScheduleSettings,
     Timeline,
@@ -38,48 +39,6 @@ PULL_OFFSETS = PULL_OFFSET_RADII[:, None] * np.tile(
 
 #: Shifts [steps] searched in the first window of :meth:`_Search.shift` (then doubled).
 SHIFT_WINDOW = 256
-
-
-@dataclass(frozen=True)
-class DeconflictionReport:
-    """What :func:`deconflict` did.
-
-    Attributes
-    ----------
-    waiting_s : float
-        Total inserted waiting, all robots [s].
-    makespan_before_s, makespan_after_s : float
-        Slowest robot's nominal finishing time before and after [s].
-    rounds : int
-        Conflicts resolved by the both-orders search.
-    fallback_rounds : int
-        Conflicts resolved by the priority fallback.
-    unresolved : int
-        Close approaches (with the margin) left; 0 unless waits cannot help.
-    distance : float
-        Distance kept: the safety distance plus the margin [m].
-    pullovers : int
-        Waits beside the path (a robot drove off its path to let others pass).
-    pullover_length_m : float
-        Path length the pull-overs added, there and back [m].
-    """
-
-    waiting_s: float
-    makespan_before_s: float
-    makespan_after_s: float
-    rounds: int
-    fallback_rounds: int
-    unresolved: int
-    distance: float
-    pullovers: int = 0
-    pullover_length_m: float = 0.0
-
-    def to_dict(self) -> dict[str, float | int]:
-        return {"waiting_s": self.waiting_s, "makespan_before_s": self.makespan_before_s,
-                "makespan_after_s": self.makespan_after_s, "rounds": self.rounds,
-                "fallback_rounds": self.fallback_rounds, "unresolved": self.unresolved,
-                "distance_m": self.distance, "pullovers": self.pullovers,
-                "pullover_length_m": self.pullover_length_m}
 
 
 @dataclass(frozen=True)
@@ -425,6 +384,7 @@ def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     search = _Search(list(robots), robot, s, d, depot_points(robots, d), space)
     rounds = _greedy(search, len(robots), s.max_rounds, lookahead=s.lookahead)
     fallback = _priority_fallback(search, len(robots)) if search.conflicts() else 0
+    parks = _park(search, len(robots)) if search.conflicts() else 0
     if not any(p.waiting > 0 for p in robots):
         _compact(search)
     out = tuple(search.paths)
@@ -433,7 +393,8 @@ def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
         makespan_before_s=before, makespan_after_s=makespan(out, robot), rounds=rounds,
         fallback_rounds=fallback, unresolved=len(search.conflicts()), distance=d,
         pullovers=search.pulls,
-        pullover_length_m=float(sum(p.length for p in out) - sum(p.length for p in robots)))
+        pullover_length_m=float(sum(p.length for p in out) - sum(p.length for p in robots)),
+        parks=parks)
     return out, report
 
 
@@ -516,6 +477,46 @@ def _priority_fallback(search: _Search, n: int) -> int:
             search.apply(fix)
             done += 1
     return done
+
+
+def _park(search: _Search, n: int) -> int:
+    """Finished robots driven out of the way; returns how many were parked.
+
+    A path may end where another robot still has to pass: no wait helps, for
+    the finished robot never leaves.  For the earliest conflict left, each of
+    its robots in turn gets a last transit from its end to a point beside it
+    (:data:`PULL_OFFSETS`, the segment inside the free space), and the greedy
+    search completes the rest; the trial with the fewest conflicts left, then
+    the least makespan, then the shortest trip, is kept when it leaves fewer
+    conflicts than before.  At most ``n`` robots are parked.
+    """
+    parks = 0
+    while parks < n and search.space is not None:
+        left = search.conflicts()
+        if not left:
+            break
+        best: tuple[tuple[int, float, float], _Search] | None = None
+        for y in left[0].robots:
+            path = search.paths[y]
+            if not path.segments:
+                continue
+            end = path.segments[-1].xy[-1]
+            pts = end + PULL_OFFSETS
+            inside = shapely.covers(search.space, shapely.linestrings(
+                np.stack([np.broadcast_to(end, pts.shape), pts], axis=1)))
+            for i in np.flatnonzero(inside):
+                trial = search.copy()
+                trial.update(y, append_park(path, pts[i]))
+                _greedy(trial, n, ROLLOUT_ROUNDS, lookahead=False)
+                key = (len(trial.conflicts()), makespan(tuple(trial.paths), search.robot),
+                       float(PULL_OFFSET_RADII[i]))
+                if best is None or key < best[0]:
+                    best = (key, trial)
+        if best is None or best[0][0] >= len(left):
+            break
+        search.paths, search.lines, search.pulls = best[1].paths, best[1].lines, best[1].pulls
+        parks += 1
+    return parks
 
 
 def _compact(search: _Search, sweeps: int = 2) -> None:

@@ -1,4 +1,4 @@
-"""Edits of a robot's path that add time only: waits, and pull-overs beside the path."""
+"""Edits of a robot's path that add time only: waits, pull-overs beside the path, and parking."""
 
 from __future__ import annotations
 
@@ -65,6 +65,21 @@ def insert_pullover(path: RobotPath, robot: RobotParams, t: float, point: object
     segs[k:k] = [Segment(Mode.TRANSIT, np.vstack([a, p])), Segment.waiting(p, duration),
                  Segment(Mode.TRANSIT, np.vstack([p, a]))]
     return RobotPath(tuple(segs))
+
+
+def append_park(path: RobotPath, point: object) -> RobotPath:
+    """``path`` with a last transit from its end to ``point``, where the robot then stays.
+
+    >>> p = RobotPath((Segment(Mode.EXPLORE, [(0, 0), (1, 0)]),))
+    >>> q = append_park(p, (1.0, 0.35))
+    >>> [s.mode.value for s in q.segments], round(q.length, 6)
+    (['explore', 'transit'], 1.35)
+    """
+    if not path.segments:
+        return path
+    end = path.segments[-1].xy[-1]
+    p = np.asarray(point, dtype=float).reshape(2)
+    return RobotPath((*path.segments, Segment(Mode.TRANSIT, np.vstack([end, p]))))
 
 
 def _cut(path: RobotPath, robot: RobotParams, t: float) -> tuple[list[Segment], int, np.ndarray]:

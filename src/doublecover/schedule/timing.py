@@ -70,6 +70,53 @@ class ScheduleSettings:
         return schedule_safety_distance(robot)
 
 
+@dataclass(frozen=True)
+class DeconflictionReport:
+    """What :func:`deconflict` did.
+
+    Attributes
+    ----------
+    waiting_s : float
+        Total inserted waiting, all robots [s].
+    makespan_before_s, makespan_after_s : float
+        Slowest robot's nominal finishing time before and after [s].
+    rounds : int
+        Conflicts resolved by the both-orders search.
+    fallback_rounds : int
+        Conflicts resolved by the priority fallback.
+    unresolved : int
+        Close approaches (with the margin) left; 0 unless waits cannot help.
+    distance : float
+        Distance kept: the safety distance plus the margin [m].
+    pullovers : int
+        Waits beside the path (a robot drove off its path to let others pass).
+    pullover_length_m : float
+        Path length the pull-overs added, there and back [m].
+    parks : int
+        Robots that, once finished, drive to a point beside their end (their
+        end lay in another robot's way, where no wait helps); their trips
+        count in ``pullover_length_m``.
+    """
+
+    waiting_s: float
+    makespan_before_s: float
+    makespan_after_s: float
+    rounds: int
+    fallback_rounds: int
+    unresolved: int
+    distance: float
+    pullovers: int = 0
+    pullover_length_m: float = 0.0
+    parks: int = 0
+
+    def to_dict(self) -> dict[str, float | int]:
+        return {"waiting_s": self.waiting_s, "makespan_before_s": self.makespan_before_s,
+                "makespan_after_s": self.makespan_after_s, "rounds": self.rounds,
+                "fallback_rounds": self.fallback_rounds, "unresolved": self.unresolved,
+                "distance_m": self.distance, "pullovers": self.pullovers,
+                "pullover_length_m": self.pullover_length_m, "parks": self.parks}
+
+
 def schedule_safety_distance(robot: RobotParams) -> float:
     """The simulator's default safety distance for ``robot`` [m].
 
