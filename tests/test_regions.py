@@ -145,6 +145,31 @@ def test_small_sites_plan_whole_exactly_as_before():
         sc, planner="lawnmower").to_json()
 
 
+def test_default_region_work_is_larger_on_compact_sites():
+    """``auto`` without a region work takes 1,600 s regions below 40,000 s of site work
+    and 800 s ones above, and never cuts below three regions' worth of that."""
+    from doublecover.bench.runner import load_map
+    from doublecover.regions import (
+        AUTO_MIN_REGIONS,
+        COMPACT_REGION_WORK_S,
+        COMPACT_SITE_WORK_S,
+        REGION_WORK_S,
+        default_region_work,
+        site_work,
+    )
+
+    assert default_region_work(COMPACT_SITE_WORK_S - 1.0) == COMPACT_REGION_WORK_S
+    assert default_region_work(COMPACT_SITE_WORK_S) == REGION_WORK_S
+    for k in (2, 3):
+        sc, _ = load_map(f"gen:uniform:100:0:{k}")
+        work = site_work(sc)
+        assert work < COMPACT_SITE_WORK_S
+        expected = (1 if work < AUTO_MIN_REGIONS * COMPACT_REGION_WORK_S
+                    else math.ceil(work / COMPACT_REGION_WORK_S))
+        assert auto_regions(sc) == resolve_regions(sc, "auto") == expected
+        assert auto_regions(sc) == auto_regions(sc, default_region_work(work))
+
+
 def test_region_work_sets_the_number_of_auto_regions():
     from doublecover.bench.runner import load_map
 

@@ -237,7 +237,7 @@ def _summary(m: dict[str, Any]) -> str:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from doublecover.pipeline import plan, plan_auto_angle
-    from doublecover.regions import REGION_WORK_S, plan_regions, resolve_regions
+    from doublecover.regions import plan_regions, resolve_regions
 
     auto = args.sweep_angle == "auto"
     sc, timings = load_scenario(args.map, n_robots=args.robots, workspace=args.workspace,
@@ -247,8 +247,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     files = _out_files(Path(args.out), PLAN_FILES, args.force)
     if args.jobs is not None and args.jobs < 1:
         raise InvalidScenarioError(f"--jobs must be at least 1, got {args.jobs}")
-    work = REGION_WORK_S if args.region_work is None else args.region_work
-    k = resolve_regions(sc, args.regions, work)
+    k = resolve_regions(sc, args.regions, args.region_work)
     if auto and k > 1:
         raise UserError(f"--sweep-angle auto plans the site whole, but it is cut into {k} "
                         "regions; give an angle, or --regions 1")
@@ -443,11 +442,13 @@ def build_parser() -> argparse.ArgumentParser:
                          "directions, each ranked by a quick g-mscc plan")
     sp.add_argument("--regions", default="auto", metavar="auto|K",
                     help="cut the site into K regions of balanced work, planned in parallel "
-                         "and joined (default: auto, one region per ~800 s of nominal work, "
+                         "and joined (default: auto, one region per 1,600 s of nominal work "
+                         "on sites of up to ~50 paper tiles' work, per 800 s on larger ones, "
                          "and none below three regions' worth)")
     sp.add_argument("--region-work", type=float, default=None, metavar="SECONDS",
                     help="nominal work per region of --regions auto [s] (default: "
-                         "regions.REGION_WORK_S, 800 s, about one paper-sized tile)")
+                         "1,600 s below 40,000 s of site work, else 800 s, about one "
+                         "paper-sized tile)")
     sp.add_argument("--jobs", type=_positive_int, default=None, metavar="J",
                     help="local worker processes for the regions (default: every core)")
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",

@@ -1,7 +1,8 @@
 """Regions for large sites: cut, plan each region on its own, join into one plan.
 
-A large site is cut into regions of ``region_work`` (:data:`REGION_WORK_S`)
-seconds of nominal work, each planned on its own (any planner, in parallel on
+A large site is cut into regions of ``region_work`` seconds of nominal work
+(:func:`default_region_work`: 1,600 s on sites of up to about 50 paper
+tiles' work, 800 s on larger ones), each planned on its own (any planner, in parallel on
 processes or Dask) and joined into one :class:`~doublecover.trajectory.Plan`
 with the whole site's metrics.  Not :mod:`doublecover.decomposition.regions`.
 
@@ -30,8 +31,11 @@ serviced by the region holding it (as S-mSCC does at strip borders; pieces
 under :data:`~doublecover.routing.baselines.MIN_PIECE` dropped).  Each side
 must keep some crack and stay one connected polygon.
 
-``K = auto``: one region per :data:`REGION_WORK_S` of work, no cut below
-:data:`AUTO_MIN_REGIONS` regions' worth (paper-sized maps plan whole).
+``K = auto``: one region per ``region_work`` of work (by default
+:data:`COMPACT_REGION_WORK_S`, 1,600 s, on sites of less than
+:data:`COMPACT_SITE_WORK_S`, and :data:`REGION_WORK_S`, 800 s, on larger
+ones), no cut below :data:`AUTO_MIN_REGIONS` regions' worth (paper-sized maps
+plan whole).
 Region k's seed is ``SeedSequence([seed, k])``: the plan depends on the
 seed and the cut only, never on where or in which order regions ran.
 """
@@ -57,18 +61,23 @@ from doublecover.metrics import evaluate
 from doublecover.pipeline import plan, prepare
 from doublecover.regions.cut import (
     AUTO_MIN_REGIONS,
+    COMPACT_REGION_WORK_S,
+    COMPACT_SITE_WORK_S,
     REGION_WORK_S,
     Region,
     auto_regions,
     cut_site,
+    default_region_work,
     nominal_work,
+    site_work,
 )
 from doublecover.scenario import CrackNetwork, Scenario, TeamParams
 from doublecover.schedule import deconflict as deconflict_paths
 from doublecover.trajectory import Mode, Plan, RobotPath, Segment
 
-__all__ = ["AUTO_MIN_REGIONS", "REGION_WORK_S", "Region", "RegionResult", "RegionTask",
-           "auto_regions", "chain_paths", "cut_site", "join_plans", "nominal_work",
+__all__ = ["AUTO_MIN_REGIONS", "COMPACT_REGION_WORK_S", "COMPACT_SITE_WORK_S", "REGION_WORK_S",
+           "Region", "RegionResult", "RegionTask", "auto_regions", "chain_paths", "cut_site",
+           "default_region_work", "join_plans", "nominal_work", "site_work",
            "plan_region", "plan_regions", "region_owners", "region_seed", "resolve_regions",
            "run_tasks", "true_free_area"]
 
@@ -289,7 +298,7 @@ def region_owners(plan_: Plan) -> list[list[int]]:
 
 
 def resolve_regions(scenario: Scenario, regions: int | str,
-                    region_work: float = REGION_WORK_S) -> int:
+                    region_work: float | None = None) -> int:
     """``auto`` or a number of regions, as a number (1: plan the site whole)."""
     if isinstance(regions, str):
         if regions.strip().lower() == "auto":
@@ -308,7 +317,7 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
                  regions: int | str = "auto", jobs: int | None = None,
                  scheduler: str | None = None,
                  extra_timings: dict[str, float] | None = None,
-                 region_work: float = REGION_WORK_S,
+                 region_work: float | None = None,
                  runner: Callable[[Sequence[RegionTask]], Iterable[RegionResult]] | None = None,
                  deconflict: bool = False) -> Plan:
     """Plan a site in regions (module docstring), or whole when it is small.
@@ -329,8 +338,9 @@ def plan_regions(scenario: Scenario, *, planner: str = "hcmr", seed: int = 0,
         Address of a Dask distributed scheduler; the plan is the same as local.
     extra_timings : dict, optional
         Stage times measured before the scenario existed (crack extraction).
-    region_work : float
-        Nominal work per region [s] of ``auto`` (:func:`auto_regions`).
+    region_work : float, optional
+        Nominal work per region [s] of ``auto`` (:func:`auto_regions`; default
+        :func:`default_region_work` of the site's work).
     runner : callable, optional
         Replaces :func:`run_tasks` (tests).
     deconflict : bool

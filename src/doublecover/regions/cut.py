@@ -15,9 +15,20 @@ from doublecover.pipeline import to_planning_frame
 from doublecover.routing.baselines import clip_cracks
 from doublecover.scenario import CrackNetwork, RobotParams, Scenario
 
-#: Default nominal work per region [s] (``region_work``): about one paper-sized
-#: tile at density 100 (~800 s: 15 m of cracks, 21 m^2); HCMR plans it in ~1 s.
+#: Default nominal work per region [s] (``region_work``) on large sites: about one
+#: paper-sized tile at density 100 (~800 s: 15 m of cracks, 21 m^2); HCMR plans
+#: it in ~1 s.
 REGION_WORK_S = 800.0
+#: Default work per region [s] on sites of less than :data:`COMPACT_SITE_WORK_S`:
+#: twice as large, for each border costs length.  On the 9 x 9 mosaic (N = 3,
+#: 2026-12-22) HCMR's plan in 1,600 s regions is 0.2 % shorter than the site
+#: planned whole, in 800 s regions 3.5 % longer, for 1.3x the planning time
+#: (6.7 s against 5.2 s; whole 21 s).  On the 1,000x site they would cost 1.25x
+#: the CPU, hence the smaller regions there.
+COMPACT_REGION_WORK_S = 1600.0
+#: Sites with less work than this [s] (about 50 paper tiles) get
+#: :data:`COMPACT_REGION_WORK_S` regions by default.
+COMPACT_SITE_WORK_S = 40_000.0
 #: ``auto`` cuts only sites of at least this many regions' work (~2,400 s): every
 #: map of the paper's size (the densest shared map ~800 s) is planned whole.
 AUTO_MIN_REGIONS = 3.0
@@ -126,22 +137,39 @@ def _segments(cracks: CrackNetwork) -> _Segments:
                                         for p in cracks.polylines]))
 
 
-def auto_regions(scenario: Scenario, region_work: float = REGION_WORK_S) -> int:
+def auto_regions(scenario: Scenario, region_work: float | None = None) -> int:
     """The number of regions ``auto`` cuts ``scenario`` into (1: planned whole).
 
-    One per ``region_work`` [s] of work, none below :data:`AUTO_MIN_REGIONS` x
-    max(``region_work``, :data:`REGION_WORK_S`): paper-sized maps stay whole.
+    One per ``region_work`` [s] of work (default :func:`default_region_work`),
+    none below :data:`AUTO_MIN_REGIONS` x max(``region_work``,
+    :data:`REGION_WORK_S`): paper-sized maps stay whole.
 
     >>> from doublecover.cracks.generator import demo_scenario
     >>> auto_regions(demo_scenario()), auto_regions(demo_scenario(), region_work=100.0)
     (1, 1)
     """
+    work = site_work(scenario)
+    if region_work is None:
+        region_work = default_region_work(work)
     if not (math.isfinite(region_work) and region_work > 0):
         raise InvalidScenarioError(f"--region-work must be > 0 s, got {region_work!r}")
-    work = float(nominal_work(scenario.workspace.area, scenario.cracks.length, scenario.robot))
     if work < AUTO_MIN_REGIONS * max(region_work, REGION_WORK_S):
         return 1
     return math.ceil(work / region_work)
+
+
+def site_work(scenario: Scenario) -> float:
+    """The site's nominal work [s] (:func:`nominal_work` of its area and cracks)."""
+    return float(nominal_work(scenario.workspace.area, scenario.cracks.length, scenario.robot))
+
+
+def default_region_work(work: float) -> float:
+    """The default work per region [s] for a site of ``work`` [s] of work.
+
+    >>> default_region_work(8_000.0), default_region_work(80_000.0)
+    (1600.0, 800.0)
+    """
+    return COMPACT_REGION_WORK_S if work < COMPACT_SITE_WORK_S else REGION_WORK_S
 
 
 def cut_site(scenario: Scenario, k: int) -> list[Region]:
