@@ -52,8 +52,7 @@ from doublecover.schedule.timing import (
 
 __all__ = [
     "SCHEDULE_COLUMNS", "Conflict", "DeconflictionReport", "ProgressGates", "Schedule",
-    "append_park",
-    "ScheduleSettings", "Timeline", "deconflict", "insert_pullover", "insert_wait", "makespan",
-    "progress_gates", "sample_schedule", "schedule_safety_distance", "split_segment",
-    "timed_conflicts",
+    "ScheduleSettings", "Timeline", "append_park", "deconflict", "insert_pullover",
+    "insert_wait", "makespan", "progress_gates", "sample_schedule", "schedule_safety_distance",
+    "split_segment", "timed_conflicts",
 ]

@@ -364,7 +364,9 @@ def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     robots : tuple of RobotPath
         The same geometry, with ``wait`` segments (and explore/transit
         segments split where a wait falls inside them), and, with ``space``,
-        pull-overs (a transit out, a wait, the same transit back).
+        pull-overs (a transit out, a wait, the same transit back) and, for a
+        robot whose end lies in a team-mate's way, a last transit to a point
+        beside its end (:func:`_park`).
     report : DeconflictionReport
 
     Examples
