@@ -184,9 +184,7 @@ def cut_site(scenario: Scenario, k: int) -> list[Region]:
         raise InvalidScenarioError(f"the number of regions must be a whole number >= 1, got {k!r}")
     n = scenario.team.n_robots
     if k == 1:
-        return [Region(scenario.workspace, scenario.cracks.polylines,
-                       float(nominal_work(scenario.workspace.area, scenario.cracks.length,
-                                          scenario.robot)), n, 0)]
+        return [Region(scenario.workspace, scenario.cracks.polylines, site_work(scenario), n, 0)]
     frame = to_planning_frame(scenario)
     leaves: list[_Leaf] = []
     _bisect(frame.workspace, frame.workspace.bounds, _segments(frame.cracks), n, int(k),
