@@ -183,10 +183,21 @@ def _best_reversal(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
     priced by :func:`_reversal_kernel` (O(m^2) time, O(m) memory).
     Returns ``(inf, -1, -1)`` when there is no pair (m < 3).
     """
-    s_next = np.roll(s, -1, axis=0)
-    old = np.linalg.norm(e - s_next, axis=1)
-    return _reversal_kernel(np.ascontiguousarray(s_next, dtype=float),
-                            np.ascontiguousarray(e, dtype=float), old)
+    return _reversal_move(np.ascontiguousarray(s, dtype=float).reshape(-1, 2),
+                          np.ascontiguousarray(e, dtype=float).reshape(-1, 2))
+
+
+@numba.njit(cache=True)
+def _reversal_move(s: np.ndarray, e: np.ndarray) -> tuple[float, int, int]:
+    """:func:`_best_reversal` on contiguous (m, 2) arrays (``old_i`` rounded as numpy's
+    ``norm(..., axis=1)``, ``sqrt(dx * dx + dy * dy)``)."""
+    m = s.shape[0]
+    s_next, old = np.empty((m, 2)), np.empty(m)
+    for p in range(m):
+        s_next[p] = s[(p + 1) % m]
+        dx, dy = e[p, 0] - s_next[p, 0], e[p, 1] - s_next[p, 1]
+        old[p] = np.sqrt(dx * dx + dy * dy)
+    return _reversal_kernel(s_next, e, old)
 
 
 @numba.njit(cache=True)
@@ -217,24 +228,18 @@ def _two_opt(order: np.ndarray, var: np.ndarray, S: np.ndarray, E: np.ndarray,
              off: np.ndarray, rev: np.ndarray, max_moves: int = 200) -> bool:
     """2-opt on the cyclic item order, in place: reverse a stretch (each item driven backwards).
 
-    The best reversal (:func:`_reversal_kernel`, priced as :func:`_best_reversal`)
-    is made while it shortens the chain by more than 1e-9 m, at most
-    ``max_moves`` times; ``rev`` is :func:`_reverse_table`.  Returns whether
-    any stretch was reversed.
+    The best reversal (:func:`_reversal_move`) is made while it shortens the
+    chain by more than 1e-9 m, at most ``max_moves`` times; ``rev`` is
+    :func:`_reverse_table`.  Returns whether any stretch was reversed.
     """
     m = order.shape[0]
-    s, e, s_next = np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2))
-    old = np.empty(m)
+    s, e = np.empty((m, 2)), np.empty((m, 2))
     moved = False
     for _ in range(max_moves):
         for p in range(m):
             k = order[p]
             s[p], e[p] = S[off[k] + var[k]], E[off[k] + var[k]]
-        for p in range(m):
-            s_next[p] = s[(p + 1) % m]
-            dx, dy = e[p, 0] - s_next[p, 0], e[p, 1] - s_next[p, 1]
-            old[p] = np.sqrt(dx * dx + dy * dy)
-        delta, i, j = _reversal_kernel(s_next, e, old)
+        delta, i, j = _reversal_move(s, e)
         if not delta < -1e-9:
             break
         stretch = order[i + 1:j + 1][::-1].copy()

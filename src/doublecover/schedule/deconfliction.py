@@ -241,9 +241,7 @@ class _Search:
             if self.paths[y].segments[k_seg].mode is Mode.WAIT:
                 t_s = float(bounds[k_seg])  # a pull-over goes before a wait, never into it
             a = self.lines[y].at(np.array([t_s]))[0]
-            pts = a + PULL_OFFSETS
-            inside = shapely.covers(self.space, shapely.linestrings(
-                np.stack([np.broadcast_to(a, pts.shape), pts], axis=1)))
+            pts, inside = self.beside(a)
             trips = np.ceil(2.0 * PULL_OFFSET_RADII / v / dt).astype(int)
             limits = self._standing_limits(others, t_s, pts, n_k)
             shifts = _Shifts(self, y, others, t_s, c.t_end)
@@ -260,6 +258,14 @@ class _Search:
                 if self.clear(trial, others, t_s, c.t_end + k * dt + dt):
                     best = fix
         return best
+
+    def beside(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The points :data:`PULL_OFFSETS` from ``a``, and which of them the robot can
+        reach in a straight line inside the free space."""
+        pts = a + PULL_OFFSETS
+        inside = shapely.covers(self.space, shapely.linestrings(
+            np.stack([np.broadcast_to(a, pts.shape), pts], axis=1)))
+        return pts, inside
 
     def _standing_limits(self, others: list[int], t_s: float, pts: np.ndarray,
                          n_k: int) -> np.ndarray:
@@ -502,10 +508,7 @@ def _park(search: _Search, n: int) -> int:
             path = search.paths[y]
             if not path.segments:
                 continue
-            end = path.segments[-1].xy[-1]
-            pts = end + PULL_OFFSETS
-            inside = shapely.covers(search.space, shapely.linestrings(
-                np.stack([np.broadcast_to(end, pts.shape), pts], axis=1)))
+            pts, inside = search.beside(path.segments[-1].xy[-1])
             for i in np.flatnonzero(inside):
                 trial = search.copy()
                 trial.update(y, append_park(path, pts[i]))
