@@ -174,3 +174,60 @@ def test_or_opt_kernels_make_the_moves_of_the_plain_statement(m, seed, lattice) 
     got = polish.or_opt_items(items, choice)
     assert sorted(got) == list(range(m)) and got[0] == 0
     assert got == _or_opt_reference(items, choice)
+
+
+def _viterbi_reference(items) -> list[int]:
+    """The realiser's cyclic Viterbi as numpy matrices (the code before the kernel)."""
+    m = len(items)
+    starts = [np.array([v.start for v in it]) for it in items]
+    ends = [np.array([v.end for v in it]) for it in items]
+    inner = [np.array([v.inner for v in it]) for it in items]
+    best_total, best_choice = np.inf, []
+    for s0 in range(len(items[0])):
+        cost = np.full(len(items[0]), np.inf)
+        cost[s0] = inner[0][s0]
+        back = []
+        for k in range(1, m):
+            d = np.linalg.norm(ends[k - 1][:, None] - starts[k][None], axis=2)
+            tot = cost[:, None] + d + inner[k][None, :]
+            back.append(np.argmin(tot, axis=0))
+            cost = tot[back[-1], np.arange(tot.shape[1])]
+        close = cost + np.linalg.norm(ends[m - 1] - starts[0][s0], axis=1)
+        last = int(np.argmin(close))
+        if close[last] < best_total - 1e-12:
+            best_total = float(close[last])
+            choice = [last]
+            for bp in reversed(back):
+                choice.append(int(bp[choice[-1]]))
+            best_choice = choice[::-1]
+    return best_choice
+
+
+@settings(max_examples=80, deadline=None)
+@given(m=st.integers(1, 40), seed=st.integers(0, 2**32 - 1), lattice=st.booleans())
+def test_viterbi_kernel_chooses_the_variants_of_the_numpy_statement(m, seed, lattice) -> None:
+    """The realiser's numba Viterbi picks the variants of the numpy matrices (ties on a
+    lattice included), and no other choice closes the chain shorter."""
+    from doublecover.routing.realise import _best_variants
+
+    rng = np.random.default_rng(seed)
+    items = []
+    for _ in range(m):
+        it = []
+        for _ in range(int(rng.integers(1, 9))):
+            s, e = rng.uniform(0, 10, 2), rng.uniform(0, 10, 2)
+            if lattice:
+                s, e = np.round(s), np.round(e)
+            it.append(_variant(s, e, float(np.round(rng.uniform(0, 2), 1 if lattice else 9))))
+        items.append(it)
+    got = _best_variants(items)
+    assert got == _viterbi_reference(items)
+
+    def closed(choice):
+        vs = [it[c] for it, c in zip(items, choice, strict=True)]
+        return sum(v.inner + float(np.linalg.norm(v.end - vs[(k + 1) % m].start))
+                   for k, v in enumerate(vs))
+
+    for _ in range(20):
+        other = [int(rng.integers(len(it))) for it in items]
+        assert closed(got) <= closed(other) + 1e-9

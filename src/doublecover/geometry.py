@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: Segments per quarter circle of every buffer the planner builds (footprints,
@@ -21,6 +23,16 @@ def polyline_length(xy: np.ndarray) -> float:
     a = np.asarray(xy, dtype=float)
     if len(a) < 2:
         return 0.0
+    if len(a) <= 3:
+        # Lanes, straight hops and connections: numpy's call overhead is most
+        # of the cost.  Bit for bit the expression below (sqrt(dx*dx + dy*dy)
+        # per piece; the reduction adds the second piece to the first).
+        pts = a.tolist()
+        total = 0.0
+        for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:], strict=True):
+            dx, dy = x1 - x0, y1 - y0
+            total += math.sqrt(dx * dx + dy * dy)
+        return total
     return float(np.linalg.norm(np.diff(a, axis=0), axis=1).sum())
 
 

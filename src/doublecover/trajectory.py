@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from doublecover.errors import InvalidScenarioError
+from doublecover.geometry import polyline_length
 from doublecover.scenario import RobotParams, Scenario
 
 PLAN_FORMAT = "doublecover-plan/1"
@@ -97,7 +98,7 @@ class Segment:
     def length(self) -> float:
         """Arc length of the robot-centre path [m] (computed once: the polish and the
         split ask for it tens of thousands of times)."""
-        return float(np.linalg.norm(np.diff(self.xy, axis=0), axis=1).sum())
+        return polyline_length(self.xy)
 
     def speed(self, robot: RobotParams) -> float:
         """Nominal speed of this segment [m/s] (0 for a wait)."""

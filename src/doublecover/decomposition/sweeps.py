@@ -139,12 +139,13 @@ def _sweeps(cell: Cell) -> list[Sweep]:
     ends = [(ln, ln[::-1]) for ln in lanes]  # orientation 0 = up, 1 = down
     hop = [[[cell_hop(cell, ends[k][a][-1], ends[k + 1][b][0]) for b in (0, 1)] for a in (0, 1)]
            for k in range(n - 1)]
+    lengths = [[[polyline_length(h) for h in row] for row in pair] for pair in hop]
     out: list[Sweep] = []
     seen: set[tuple[float, ...]] = set()
     for reverse in (False, True):
         for first in (0, 1):
             for last in ((0, 1) if n > 1 else (first,)):
-                dirs = _orientations(hop, n, first, last, reverse)
+                dirs = _orientations(lengths, n, first, last, reverse)
                 order = range(n - 1, -1, -1) if reverse else range(n)
                 driven = [ends[k][d] for k, d in zip(order, dirs, strict=True)]
                 if reverse:
@@ -163,14 +164,18 @@ def _sweeps(cell: Cell) -> list[Sweep]:
     return out
 
 
-def _orientations(hop: list, n: int, first: int, last: int, reverse: bool) -> list[int]:
-    """Lane orientations (in driving order) minimising the hops, with fixed first and last."""
+def _orientations(lengths: list, n: int, first: int, last: int, reverse: bool) -> list[int]:
+    """Lane orientations (in driving order) minimising the hops, with fixed first and last.
+
+    ``lengths[k][a][b]`` is the length of the hop from lane k's end in
+    orientation a to lane k + 1's start in b (x order).
+    """
     def cost(i: int, a: int, b: int) -> float:
         # Driving step i -> i+1 in driving order, orientations a then b.
         if reverse:
             k = n - 2 - i  # hop between lanes k and k+1 of the x order, driven k+1 -> k
-            return polyline_length(hop[k][1 - b][1 - a])
-        return polyline_length(hop[i][a][b])
+            return lengths[k][1 - b][1 - a]
+        return lengths[i][a][b]
 
     best = [0.0 if d == first else np.inf for d in (0, 1)]
     back: list[list[int]] = []

@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 import networkx as nx
+import numba
 import numpy as np
 from shapely import STRtree, union_all
 from shapely.geometry import Polygon
@@ -32,7 +33,6 @@ from doublecover.decomposition import (
     footprint,
     sweeps,
 )
-from doublecover.geometry import distance_matrix
 from doublecover.graphs import CELL, CRACK, TRANSIT, free_path
 from doublecover.routing.chain import (
     CONNECTION,
@@ -336,29 +336,68 @@ def _best_variants(items: list[list[_Variant]]) -> list[int]:
     """Exact cyclic Viterbi: variant per item minimising the closed trajectory's length.
 
     The cost of a choice is the sum of the joints between items plus each
-    item's inner hops (which differ between a cell's start corners).
+    item's inner hops (which differ between a cell's start corners).  The
+    variants are flattened into arrays for :func:`_viterbi`.
     """
-    m = len(items)
-    starts = [np.array([v.start for v in it]) for it in items]
-    ends = [np.array([v.end for v in it]) for it in items]
-    inner = [np.array([v.inner for v in it]) for it in items]
+    flat = [v for it in items for v in it]
+    off = np.zeros(len(items) + 1, dtype=np.int64)
+    off[1:] = np.cumsum([len(it) for it in items])
+    starts = np.array([v.start for v in flat], dtype=float).reshape(-1, 2)
+    ends = np.array([v.end for v in flat], dtype=float).reshape(-1, 2)
+    inner = np.array([v.inner for v in flat], dtype=float)
+    return _viterbi(starts, ends, inner, off).tolist()
+
+
+@numba.njit(cache=True)
+def _viterbi(S: np.ndarray, E: np.ndarray, inner: np.ndarray, off: np.ndarray) -> np.ndarray:
+    """:func:`_best_variants` on item k's variants at rows ``off[k]:off[k + 1]``.
+
+    For each start variant of the first item, a forward pass keeps the least
+    cost of reaching each variant of the next item (ties: the lowest index,
+    as ``np.argmin``), closed back to that start; the best closed total
+    (better by more than 1e-12 m) wins.  The arithmetic is numpy's
+    elementwise ``(cost + sqrt(dx * dx + dy * dy)) + inner``.
+    """
+    m = off.shape[0] - 1
+    width = 0
+    for k in range(m):
+        width = max(width, off[k + 1] - off[k])
+    back = np.zeros((m, width), dtype=np.int64)
+    cost = np.empty(width)
+    new = np.empty(width)
     best_total = np.inf
-    best_choice: list[int] = []
-    for s0 in range(len(items[0])):
-        cost = np.full(len(items[0]), np.inf)
-        cost[s0] = inner[0][s0]
-        back: list[np.ndarray] = []
+    best = np.zeros(m, dtype=np.int64)
+    n0 = off[1] - off[0]
+    for s0 in range(n0):
+        for i in range(n0):
+            cost[i] = np.inf
+        cost[s0] = inner[s0]
         for k in range(1, m):
-            d = distance_matrix(ends[k - 1], starts[k])
-            tot = cost[:, None] + d + inner[k][None, :]
-            back.append(np.argmin(tot, axis=0))
-            cost = tot[back[-1], np.arange(tot.shape[1])]
-        close = cost + np.linalg.norm(ends[m - 1] - starts[0][s0], axis=1)
-        last = int(np.argmin(close))
-        if close[last] < best_total - 1e-12:
-            best_total = float(close[last])
-            choice = [last]
-            for bp in reversed(back):
-                choice.append(int(bp[choice[-1]]))
-            best_choice = choice[::-1]
-    return best_choice
+            lo_p, n_p = off[k - 1], off[k] - off[k - 1]
+            lo, n = off[k], off[k + 1] - off[k]
+            for j in range(n):
+                arg, low = 0, np.inf
+                for i in range(n_p):
+                    dx = E[lo_p + i, 0] - S[lo + j, 0]
+                    dy = E[lo_p + i, 1] - S[lo + j, 1]
+                    t = (cost[i] + np.sqrt(dx * dx + dy * dy)) + inner[lo + j]
+                    if i == 0 or t < low:
+                        arg, low = i, t
+                back[k, j] = arg
+                new[j] = low
+            for j in range(n):
+                cost[j] = new[j]
+        lo_l, n_l = off[m - 1], off[m] - off[m - 1]
+        last, low = 0, np.inf
+        for i in range(n_l):
+            dx = E[lo_l + i, 0] - S[s0, 0]
+            dy = E[lo_l + i, 1] - S[s0, 1]
+            t = cost[i] + np.sqrt(dx * dx + dy * dy)
+            if i == 0 or t < low:
+                last, low = i, t
+        if low < best_total - 1e-12:
+            best_total = low
+            best[m - 1] = last
+            for k in range(m - 1, 0, -1):
+                best[k - 1] = back[k, best[k]]
+    return best
