@@ -20,6 +20,7 @@ from doublecover.cracks.generator import generate_crack_network
 from doublecover.graphs import CELL, CRACK, TRANSIT, tour_is_eulerian
 from doublecover.pipeline import plan, prepare
 from doublecover.routing import allocate
+from doublecover.routing.chain import join_pieces
 from doublecover.routing.tours import scc_tour
 from doublecover.scenario import Scenario, TeamParams
 from doublecover.trajectory import Mode
@@ -58,7 +59,11 @@ def test_realised_tour_holds_every_lane_and_crack_edge_once(merge: bool) -> None
     tour = scc_tour(pr.graphs.sim)
     assert tour_is_eulerian(pr.graphs.sim, tour)
     chain = allocate(pr, tour, merge_cells=merge).chain
-    by_edge = Counter(w.edge for w in chain.works)
+    # The allocation's chain has its lanes in pieces for the split: joined, they are
+    # the realised lanes.
+    lanes_whole, _, _ = join_pieces(chain.works, chain.joints[:-1], chain.joint_kinds[:-1])
+    assert len(chain) > len(lanes_whole)
+    by_edge = Counter(w.edge for w in lanes_whole)
     for _, _, d in pr.graphs.sim.edges(data=True):
         if d["kind"] == CELL and not merge:
             assert by_edge[d["id"]] == len(pr.decomposition.cells[d["cell"]].lanes)

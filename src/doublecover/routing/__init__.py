@@ -8,6 +8,7 @@ benchmark treats them all alike.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,6 +24,11 @@ from doublecover.routing.realise import Chain, Tour, realise_tour
 from doublecover.routing.split import Split, split_chain
 from doublecover.scenario import Scenario
 from doublecover.trajectory import RobotPath
+
+#: Default :attr:`Conditions.lane_piece` [m]: over the 80 shared maps (N = 3) HCMR's task
+#: time is 0.970 of the lawnmower's (0.974 cutting only at joints), its objective lower on
+#: 12 maps and higher on none (`benchmarks/results/density-summary-2026-12-22.txt`).
+LANE_PIECE_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -49,11 +55,19 @@ class Conditions:
         only where the objective drops; None (the default) skips it (see
         ``benchmarks/results/ordering-2026-12-15.md``: it costs seconds and
         gains little).
+    lane_piece : float or None
+        With several robots, the split may cut inside lanes, at pieces of at
+        most this length [m] (:meth:`~doublecover.routing.chain.Chain.subdivided`):
+        a robot's share then moves by pieces instead of whole lanes, which
+        balances sparse sites (one lane of the paper's site is 45 s).  None
+        cuts only at joints, as the paper's setting does (off under ``paper``,
+        and with depots, whose cut search prices the legs at joints).
     """
 
     paper: bool = False
     polish: bool = True
     vrp: str | None = None
+    lane_piece: float | None = LANE_PIECE_M
 
     def __post_init__(self) -> None:
         from doublecover.routing.vrp import SCOPES
@@ -61,6 +75,10 @@ class Conditions:
         if self.vrp is not None and self.vrp not in SCOPES:
             raise InvalidScenarioError(
                 f"unknown vrp scope {self.vrp!r} (choose from {', '.join(SCOPES)})")
+        if self.lane_piece is not None and not (math.isfinite(self.lane_piece)
+                                                and self.lane_piece > 0):
+            raise InvalidScenarioError(
+                f"lane pieces must be a positive length in metres, got {self.lane_piece}")
 
 
 @dataclass(frozen=True)
@@ -165,7 +183,12 @@ Planner = Callable[[PlanningProblem, np.random.Generator], RoutingResult]
 
 @dataclass(frozen=True)
 class Allocation:
-    """A tour, its realisation and its best split."""
+    """A tour, its realisation and its best split.
+
+    ``chain`` is the chain the split cut: the realisation with its lanes in
+    pieces (:attr:`Conditions.lane_piece`) for a team of several robots without
+    depots, outside the paper's conditions.
+    """
 
     tour: tuple[tuple[int, int, int], ...]
     chain: Chain
@@ -187,6 +210,9 @@ def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
                          cache=problem.cache, merge_cells=merge_cells and not paper,
                          as_traversed=paper and not regulated,
                          polish=problem.conditions.polish and not paper)
+    piece = problem.conditions.lane_piece
+    if piece is not None and not paper and sc.team.n_robots > 1 and sc.depot_poses() is None:
+        chain = chain.subdivided(piece)  # the split may cut inside lanes
     # Different tours often realise to the same chain (HCMR's candidates on U100: 9
     # tours, 3 chains); the split depends only on the chain and the problem.
     key = ("split", chain.signature())

@@ -25,12 +25,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from shapely.geometry import Polygon
 
 from doublecover.geometry import distance_matrix
 from doublecover.graphs import free_path
+from doublecover.routing.chain import join_pieces
 from doublecover.routing.realise import CONNECTION, Chain
 from doublecover.scenario import RobotParams
 from doublecover.trajectory import Mode, RobotPath, Segment
@@ -115,17 +117,34 @@ def split_chain(chain: Chain, *, n_robots: int, robot: RobotParams, alpha: float
     wt, jt = chain.durations(robot)
     jl = np.array([j.length for j in chain.joints])
     wl = np.array([w.length for w in chain.works])
-    k = min(n_robots, n)
+    inner = chain.piece_joints()
+    k = min(n_robots, n - int(inner.sum()))  # pieces of a lane give no robot more work
     depots = None if start_positions is None else np.asarray(start_positions, float)[:, :2]
-    if depots is None:
-        cuts = _best_cuts(wt, jt, wl, jl, k=k, alpha=alpha)
-    else:
+    reorder = polish and start_positions is None  # legs are priced on the path's order
+    if depots is not None:
         cuts = _depot_cuts(chain, depots, k=k, n_robots=n_robots, robot=robot, alpha=alpha,
                            returns=returns)
-    # A robot leaving a depot keeps its path's order (the legs are priced on it).
-    reorder = polish and start_positions is None
+        return _split_at(chain, cuts, n_robots=n_robots, robot=robot, alpha=alpha,
+                         polish=reorder, workspace=workspace, depots=depots, returns=returns)
+    whole = _whole_lane_cuts(inner, wt, jt, wl, jl, k=k, alpha=alpha)
+    cuts = _best_cuts(wt, jt, wl, jl, k=k, alpha=alpha, seed=whole)
+    out = _split_at(chain, cuts, n_robots=n_robots, robot=robot, alpha=alpha, polish=reorder,
+                    workspace=workspace)
+    if whole is not None and sorted(cuts) != whole.tolist():  # the polish may favour them
+        alt = _split_at(chain, whole.tolist(), n_robots=n_robots, robot=robot, alpha=alpha,
+                        polish=reorder, workspace=workspace)
+        if alt.objective < out.objective - 1e-12:
+            out = alt
+    return out
+
+
+def _split_at(chain: Chain, cuts: Sequence[int], *, n_robots: int, robot: RobotParams,
+              alpha: float, polish: bool, workspace: Polygon | None,
+              depots: np.ndarray | None = None, returns: bool = False) -> Split:
+    """The robot paths of ``chain`` cut at ``cuts`` (depots: assigned by :func:`assign_starts`)."""
+    n, k = len(chain), len(cuts)
     paths = [_path(chain, cuts[j], cuts[(j + 1) % k] if k > 1 else cuts[0] + n, n,
-                   polish=reorder, workspace=workspace)
+                   polish=polish, workspace=workspace)
              for j in range(k)]
     paths += [[] for _ in range(n_robots - k)]
     if depots is not None:
@@ -255,12 +274,13 @@ def _path(chain: Chain, cut_a: int, cut_b: int, n: int, *, polish: bool = False,
     if cut_b <= cut_a:
         cut_b += n
     idx = [i % n for i in range(cut_a + 1, cut_b + 1)]
-    works = [chain.works[i] for i in idx]
-    joints = [chain.joints[i] for i in idx[:-1]]
+    # The pieces of a lane (Chain.subdivided) are one work again before the polish.
+    works, joints, kinds = join_pieces([chain.works[i] for i in idx],
+                                       [chain.joints[i] for i in idx[:-1]],
+                                       [chain.joint_kinds[i] for i in idx[:-1]])
     if polish:
         from doublecover.routing.polish import polish_open
 
-        kinds = [chain.joint_kinds[i] for i in idx[:-1]]
         works, joints, _ = polish_open(works, joints, kinds, workspace)
     out: list[Segment] = []
     for w, j in zip(works, [*joints, None], strict=True):
@@ -272,18 +292,35 @@ def _path(chain: Chain, cut_a: int, cut_b: int, n: int, *, polish: bool = False,
 
 def _best_cuts(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *, k: int,
                alpha: float, legs: tuple[np.ndarray, np.ndarray] | None = None,
-               v_e: float = 1.0) -> list[int]:
+               v_e: float = 1.0, seed: np.ndarray | None = None) -> list[int]:
     """The best cut set of :func:`_cut_candidates`."""
-    return _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha, legs=legs, v_e=v_e)[0]
+    return _cut_candidates(wt, jt, wl, jl, k=k, alpha=alpha, legs=legs, v_e=v_e, seed=seed)[0]
+
+
+def _whole_lane_cuts(inner: np.ndarray, wt: np.ndarray, jt: np.ndarray, wl: np.ndarray,
+                     jl: np.ndarray, *, k: int, alpha: float) -> np.ndarray | None:
+    """The best cuts between whole lanes of a chain with lanes in pieces (``inner``: its
+    :meth:`Chain.piece_joints`), as its joint indices: the search starts there too.
+    None without pieces, with the last joint inside a lane or too few whole works."""
+    kept = np.flatnonzero(~inner)
+    if not inner.any() or inner[-1] or len(kept) < k or k < 2:
+        return None
+    # Whole work c: after kept joint c - 1 up to kept joint c (piece joints have no length).
+    first = np.concatenate([[0], kept[:-1] + 1])
+    unit = np.concatenate([[0.0], np.cumsum(wt + jt * inner)])
+    lengths = np.concatenate([[0.0], np.cumsum(wl)])
+    cuts = _best_cuts(unit[kept + 1] - unit[first], jt[kept], lengths[kept + 1] - lengths[first],
+                      jl[kept], k=k, alpha=alpha)
+    return np.sort(kept[np.asarray(cuts, dtype=np.int64)])
 
 
 def _cut_candidates(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarray, *, k: int,
                     alpha: float, legs: tuple[np.ndarray, np.ndarray] | None = None,
-                    v_e: float = 1.0) -> list[list[int]]:
+                    v_e: float = 1.0, seed: np.ndarray | None = None) -> list[list[int]]:
     """Locally optimal cut sets, one per starting offset, best first.
 
     ``legs``: (approach, back) lengths [m] added at every cut position
-    (:func:`_cut_legs`), driven at ``v_e``.
+    (:func:`_cut_legs`), driven at ``v_e``; ``seed``: a first start (sorted, in [0, n)).
     """
     n = len(wt)
     total_len = float(wl.sum() + jl.sum())
@@ -324,6 +361,9 @@ def _cut_candidates(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarr
         np.argsort(-(gain + alpha * jt), kind="stable")[: min(n, 8)],
     ]))
     found: dict[tuple[int, ...], float] = {}
+    if seed is not None:
+        done = _descend(np.asarray(seed, dtype=np.int64), S, jt3, app_t3, back_t3, gain3, alpha, n)
+        found[tuple(sorted(int(c) % n for c in done))] = objective(done)
     for c0 in offsets:
         c0 = int(c0) % n
         targets = S[c0 + n + 1] + T * np.arange(1, k) / k
@@ -331,7 +371,7 @@ def _cut_candidates(wt: np.ndarray, jt: np.ndarray, wl: np.ndarray, jl: np.ndarr
         start = _make_increasing(cuts, n)
         if start is None:
             continue
-        done = _descend(start, seg_time, gain3, alpha, n)
+        done = _descend(start, S, jt3, app_t3, back_t3, gain3, alpha, n)
         key = tuple(sorted(int(c) % n for c in done))
         found.setdefault(key, objective(done))
     if not found:  # pragma: no cover - k <= n always admits one start
@@ -356,34 +396,56 @@ def _make_increasing(cuts: np.ndarray, n: int) -> np.ndarray | None:
     return out
 
 
-def _descend(cuts: np.ndarray, seg_time, gain3: np.ndarray, alpha: float, n: int) -> np.ndarray:
-    """Move each cut to its best place between its neighbours until nothing improves."""
-    k = len(cuts)
+@numba.njit(cache=True)
+def _seg_time(S: np.ndarray, jt3: np.ndarray, app3: np.ndarray, back3: np.ndarray, n: int,
+              a: int, b: int) -> float:
+    """``seg_time(a, b)`` of :func:`_cut_candidates`, one pair (the same arithmetic)."""
+    return S[b + n + 1] - S[a + n + 1] - jt3[b + n] + app3[a + n] + back3[b + n]
+
+
+@numba.njit(cache=True)
+def _descend(cuts: np.ndarray, S: np.ndarray, jt3: np.ndarray, app3: np.ndarray,
+             back3: np.ndarray, gain3: np.ndarray, alpha: float, n: int) -> np.ndarray:
+    """Move each cut to its best place between its neighbours until nothing improves.
+
+    Cut j's place costs ``-gain + alpha * max(t_prev, t_next, fixed)`` (its two
+    robots, the longest of the others or 0); the first least place wins when it
+    beats the current one by more than 1e-12, as ``np.argmin`` would."""
+    k = cuts.shape[0]
     cuts = cuts.copy()
     for _ in range(50):
         improved = False
         for j in range(k):
             prev = cuts[j - 1] - (n if j == 0 else 0)
             nxt = cuts[j + 1] if j + 1 < k else cuts[0] + n
-            cand = np.arange(prev + 1, nxt)
-            if len(cand) <= 1:
+            if nxt - prev - 1 <= 1:
                 continue
-            others = [i for i in range(k) if i not in (j, (j - 1) % k)]
             fixed = 0.0
-            if others:
-                nx_ = np.append(cuts[1:], cuts[0] + n)
-                fixed = float(seg_time(cuts[others], nx_[others]).max())
-            t_prev = seg_time(np.full(len(cand), prev), cand)
-            t_next = seg_time(cand, np.full(len(cand), nxt))
-            gain = gain3[cand % n]
-            obj = -gain + alpha * np.maximum(np.maximum(t_prev, t_next), fixed)
-            cur = int(np.flatnonzero(cand == cuts[j])[0])
-            best = int(np.argmin(obj))
-            if obj[best] < obj[cur] - 1e-12:
-                cuts[j] = cand[best]
+            first = True
+            for i in range(k):
+                if i == j or i == (j - 1) % k:
+                    continue
+                t = _seg_time(S, jt3, app3, back3, n, cuts[i],
+                              cuts[i + 1] if i + 1 < k else cuts[0] + n)
+                if first or t > fixed:
+                    fixed, first = t, False
+            cur_obj = 0.0
+            best, best_obj = prev + 1, np.inf
+            for c in range(prev + 1, nxt):
+                t_prev = _seg_time(S, jt3, app3, back3, n, prev, c)
+                t_next = _seg_time(S, jt3, app3, back3, n, c, nxt)
+                t = t_prev if t_prev >= t_next else t_next
+                t = t if t >= fixed else fixed
+                obj = -gain3[c % n] + alpha * t
+                if c == cuts[j]:
+                    cur_obj = obj
+                if c == prev + 1 or obj < best_obj:
+                    best, best_obj = c, obj
+            if best_obj < cur_obj - 1e-12:
+                cuts[j] = best
                 improved = True
                 # Keep the first cut in [0, n) so that every index stays in [-n, 3n).
-                cuts = cuts - (cuts[0] // n) * n
+                cuts -= (cuts[0] // n) * n
         if not improved:
             break
     return cuts
