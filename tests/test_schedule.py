@@ -473,3 +473,57 @@ def test_timed_conflicts_window_filter_misses_nothing(n, seed, distance):
     robots = tuple(robots)
     assert timed_conflicts(robots, ROBOT, distance=distance) == _every_sample_conflicts(
         robots, ROBOT, distance)
+
+
+def _team_from_shared_depots(rng: np.random.Generator, n: int) -> tuple[RobotPath, ...]:
+    """Random walks from two shared start points, some waiting before they leave."""
+    starts = np.array([[0.0, 0.0], [2.0, 1.0]])
+    robots = []
+    for k in range(n):
+        start = starts[k % 2]
+        xy = start + np.cumsum(np.vstack([[0.0, 0.0], rng.normal(0.0, 0.4,
+                                                                  (rng.integers(3, 25), 2))]),
+                               axis=0)
+        segs = [Segment(Mode.EXPLORE, xy)]
+        if rng.random() < 0.5:
+            segs.insert(0, Segment.waiting(start, float(rng.uniform(1.0, 20.0))))
+        robots.append(RobotPath(tuple(segs)))
+    return tuple(robots)
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(2, 5), seed=st.integers(0, 2**16))
+def test_exempt_mask_is_the_distance_of_every_parked_sample(n, seed):
+    """The mask measures each run of equal parked points once: the same as measuring
+    every parked sample against every depot point."""
+    from doublecover.schedule.timing import _AT_DEPOT, Exempt, _grid, depot_points, timelines
+
+    robots = _team_from_shared_depots(np.random.default_rng(seed), n)
+    depots = depot_points(robots, D)
+    grid = _grid(robots, ROBOT, 0.1)
+    for line in timelines(robots, ROBOT):
+        pos = line.at(grid)
+        want = np.zeros(len(grid), dtype=bool)
+        for k in np.flatnonzero(line.parked(grid)):
+            want[k] = len(depots) > 0 and np.hypot(*(depots - pos[k]).T).min() <= _AT_DEPOT
+        assert np.array_equal(Exempt(depots).mask(line, grid, pos), want)
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(2, 5), seed=st.integers(0, 2**16))
+def test_conflict_memo_gives_the_conflicts_of_a_fresh_call(n, seed):
+    """Calls sharing a memo while one robot's path changes at a time (a wait, a new
+    walk) find what a call without a memo finds."""
+    from doublecover.schedule.timing import ConflictMemo
+
+    rng = np.random.default_rng(seed)
+    robots = list(_team_from_shared_depots(rng, n))
+    memo = ConflictMemo()
+    for _ in range(6):
+        team = tuple(robots)
+        assert timed_conflicts(team, ROBOT, distance=D, memo=memo) == timed_conflicts(
+            team, ROBOT, distance=D)
+        k = int(rng.integers(n))
+        robots[k] = (RobotPath((Segment.waiting(robots[k].segments[0].xy[0], 3.0),
+                                *robots[k].segments)) if rng.random() < 0.5
+                     else _team_from_shared_depots(rng, n)[k])

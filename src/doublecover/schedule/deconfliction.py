@@ -14,6 +14,7 @@ from doublecover.scenario import RobotParams
 from doublecover.schedule.edits import append_park, insert_pullover, insert_wait
 from doublecover.schedule.timing import (
     Conflict,
+    ConflictMemo,
     DeconflictionReport,
     Exempt,
     ScheduleSettings,
@@ -74,6 +75,7 @@ class _Search:
         total = float(sum(p.duration(robot) for p in paths))
         self.max_wait = settings.max_wait if settings.max_wait is not None else total + 60.0
         self.lines = timelines(tuple(paths), robot)
+        self.memo = ConflictMemo()  # shared by copies: it is keyed by path identity
 
     def copy(self) -> _Search:
         twin = object.__new__(_Search)
@@ -284,7 +286,8 @@ class _Search:
         return limits
 
     def conflicts(self) -> list[Conflict]:
-        return timed_conflicts(tuple(self.paths), self.robot, distance=self.d, dt=self.s.dt)
+        return timed_conflicts(tuple(self.paths), self.robot, distance=self.d, dt=self.s.dt,
+                               memo=self.memo)
 
 
 @numba.njit(cache=True)

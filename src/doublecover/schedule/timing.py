@@ -252,8 +252,13 @@ class Exempt:
             return out
         parked = np.flatnonzero(line.parked(times))
         if len(parked):
-            gap = pos[parked, None, :] - self.depots[None]
-            out[parked] = np.min(np.hypot(gap[..., 0], gap[..., 1]), axis=1) <= _AT_DEPOT
+            # A parked robot stands at its start or its end: measure each run of equal
+            # points once (200 robots on a small site: 145 of 219 s went here).
+            pts = pos[parked]
+            new = np.concatenate([[True], np.any(pts[1:] != pts[:-1], axis=1)])
+            gap = pts[new][:, None, :] - self.depots[None]
+            at = np.min(np.hypot(gap[..., 0], gap[..., 1]), axis=1) <= _AT_DEPOT
+            out[parked] = at[np.cumsum(new) - 1]
         return out
 
 
@@ -285,8 +290,14 @@ def _grid(robots: tuple[RobotPath, ...], robot: RobotParams, dt: float) -> np.nd
 
 
 def timed_conflicts(robots: tuple[RobotPath, ...], robot: RobotParams, *,
-                    distance: float, dt: float = 0.1) -> list[Conflict]:
+                    distance: float, dt: float = 0.1,
+                    memo: ConflictMemo | None = None) -> list[Conflict]:
     """Every close approach (a run of samples closer than ``distance``), by start time.
+
+    ``memo`` (one per sequence of calls, e.g. a deconfliction's search) keeps each
+    robot's samples and each pair's approaches for the paths it has seen: a call
+    that changed one robot's path measures only that robot's pairs again.  The
+    result is the same with or without it.
 
     Examples
     --------
@@ -297,12 +308,13 @@ def timed_conflicts(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     ...                                                           distance=0.45)]
     [((0, 1), 2.8)]
     """
-    lines = timelines(robots, robot)
     grid = _grid(robots, robot, dt)
-    exempt = Exempt(depot_points(robots, distance))
-    pos = [ln.at(grid) for ln in lines]
-    free = [exempt.mask(ln, grid, p) for ln, p in zip(lines, pos, strict=True)]
-    boxes = [_window_boxes(p) for p in pos]
+    depots = depot_points(robots, distance)
+    memo = ConflictMemo() if memo is None else memo
+    memo.settle((len(grid), dt, distance, robot, depots.tobytes()))
+    exempt = Exempt(depots)
+    samples = [memo.samples(p, robot, grid, exempt) for p in robots]
+    memo.keep(robots)
     # A window where the two robots' boxes are farther apart than ``distance`` (with
     # a margin above rounding) holds no close sample: only the others are measured.
     far = distance * (1.0 + 1e-9) + 1e-12
@@ -311,20 +323,67 @@ def timed_conflicts(robots: tuple[RobotPath, ...], robot: RobotParams, *,
         for j in range(i + 1, len(robots)):
             if not robots[i].segments or not robots[j].segments:
                 continue
-            (lo_i, hi_i), (lo_j, hi_j) = boxes[i], boxes[j]
-            gap = np.maximum(lo_j - hi_i, lo_i - hi_j).max(axis=1)
-            near = np.flatnonzero(gap <= far)
-            if not len(near):
-                continue
-            at = (near[:, None] * _WINDOW + np.arange(_WINDOW)).ravel()
-            at = at[at < len(grid)]
-            dist = np.full(len(grid), np.inf)
-            dist[at] = np.linalg.norm(pos[i][at] - pos[j][at], axis=1)
-            close = (dist < distance) & ~free[i] & ~free[j]
-            for a, b in _runs(close):
-                out.append(Conflict((i, j), float(grid[a]), float(grid[b - 1]),
-                                    float(dist[a:b].min())))
+            key = (i, j, id(robots[i]), id(robots[j]))
+            found = memo.pairs.get(key)
+            if found is None:
+                found = memo.pairs[key] = _pair_conflicts(i, j, samples[i], samples[j], grid,
+                                                          distance, far)
+            out += found
     return sorted(out, key=lambda c: (c.t_start, c.robots))
+
+
+class ConflictMemo:
+    """What :func:`timed_conflicts` measured, by path identity, for one setting.
+
+    A setting is the sample grid, the distance, the robot and the exempt depot
+    points: when a call's setting differs from the last one, everything is
+    measured afresh.  Each entry holds its path, so the path's ``id`` is not
+    reused while the entry lives.
+    """
+
+    def __init__(self) -> None:
+        self.setting: tuple[object, ...] | None = None
+        self.robots: dict[int, tuple[RobotPath, tuple[np.ndarray, ...]]] = {}
+        self.pairs: dict[tuple[int, int, int, int], list[Conflict]] = {}
+
+    def settle(self, setting: tuple[object, ...]) -> None:
+        if setting != self.setting:
+            self.setting, self.robots, self.pairs = setting, {}, {}
+
+    def samples(self, path: RobotPath, robot: RobotParams, grid: np.ndarray,
+                exempt: Exempt) -> tuple[np.ndarray, ...]:
+        """Positions, exempt mask and window boxes of ``path`` on ``grid``."""
+        hit = self.robots.get(id(path))
+        if hit is None:
+            line = Timeline.of(path, robot)
+            pos = line.at(grid)
+            hit = self.robots[id(path)] = (path, (pos, exempt.mask(line, grid, pos),
+                                                  *_window_boxes(pos)))
+        return hit[1]
+
+    def keep(self, robots: tuple[RobotPath, ...]) -> None:
+        """Forget paths not in ``robots`` once they outnumber the team (bounded memory)."""
+        if len(self.robots) > 2 * len(robots):
+            ids = {id(p) for p in robots}
+            self.robots = {k: v for k, v in self.robots.items() if k in ids}
+            self.pairs = {k: v for k, v in self.pairs.items() if k[2] in ids and k[3] in ids}
+
+
+def _pair_conflicts(i: int, j: int, a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...],
+                    grid: np.ndarray, distance: float, far: float) -> list[Conflict]:
+    """Close approaches of robots i and j from their :meth:`ConflictMemo.samples`."""
+    (pos_i, free_i, lo_i, hi_i), (pos_j, free_j, lo_j, hi_j) = a, b
+    gap = np.maximum(lo_j - hi_i, lo_i - hi_j).max(axis=1)
+    near = np.flatnonzero(gap <= far)
+    if not len(near):
+        return []
+    at = (near[:, None] * _WINDOW + np.arange(_WINDOW)).ravel()
+    at = at[at < len(grid)]
+    dist = np.full(len(grid), np.inf)
+    dist[at] = np.linalg.norm(pos_i[at] - pos_j[at], axis=1)
+    close = (dist < distance) & ~free_i & ~free_j
+    return [Conflict((i, j), float(grid[s]), float(grid[e - 1]), float(dist[s:e].min()))
+            for s, e in _runs(close)]
 
 
 #: Samples per window of :func:`timed_conflicts`' pair filter.
