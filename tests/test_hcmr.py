@@ -10,12 +10,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import doublecover.routing.hcmr.bp as bp_module
 import doublecover.routing.hcmr.cms as cms_module
 from doublecover.cracks.generator import generate_crack_network
-from doublecover.graphs import TRANSIT, tour_is_eulerian
+from doublecover.graphs import CELL, TRANSIT, tour_is_eulerian
 from doublecover.pipeline import prepare
 from doublecover.routing import Conditions, allocate
 from doublecover.routing.hcmr import (
+    BpMode,
     EdgeTable,
     Hierarchy,
     TourCoster,
@@ -28,7 +30,7 @@ from doublecover.routing.hcmr import (
     merge_is_valid,
     plan_hcmr,
 )
-from doublecover.routing.hcmr.basis import _rank
+from doublecover.routing.hcmr.basis import _leftmost, _rank, _segment
 from doublecover.routing.tours import eulerian_circuits, random_tour, scc_tour
 from doublecover.scenario import Scenario, TeamParams
 from hcmr_instances import small_problem
@@ -320,6 +322,17 @@ def _small_work_graphs(draw):
     return g
 
 
+def _one_level(g: nx.MultiGraph) -> tuple[EdgeTable, list, Hierarchy]:
+    """Table, disjoint cycle basis and a one-level hierarchy of ``g`` (integer nodes, ids)."""
+    g = nx.convert_node_labels_to_integers(g)
+    for i, (u, v, k) in enumerate(g.edges(keys=True)):
+        g.edges[u, v, k]["id"] = i
+    t = EdgeTable.of(g)
+    cycles = disjoint_cycle_basis(g, table=t)
+    return t, cycles, Hierarchy(tuple(0 for _ in cycles), tuple(None for _ in cycles),
+                                (tuple(range(len(cycles))),), ())
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(g=_small_work_graphs())
 def test_cms_unreachable_segments_mean_no_run_completes(g):
@@ -327,13 +340,7 @@ def test_cms_unreachable_segments_mean_no_run_completes(g):
     exhaustive search (budget far above these components' size) finds no sequence."""
     if g.number_of_edges() == 0:
         return
-    g = nx.convert_node_labels_to_integers(g)
-    for i, (u, v, k) in enumerate(g.edges(keys=True)):
-        g.edges[u, v, k]["id"] = i
-    t = EdgeTable.of(g)
-    cycles = disjoint_cycle_basis(g, table=t)
-    hier = Hierarchy(tuple(0 for _ in cycles), tuple(None for _ in cycles),
-                     (tuple(range(len(cycles))),), ())
+    t, cycles, hier = _one_level(g)
     for comp in hierarchical_components(None, cycles, hier, table=t):
         segs = comp.segments
         pool = [k for k, sg in enumerate(segs) if sg.kind == "bridge"] or list(range(len(segs)))
@@ -345,6 +352,100 @@ def test_cms_unreachable_segments_mean_no_run_completes(g):
         search.budget, search.want, search.found = 10**6, 1, []
         search.run(first, np.array([sg.x for sg in segs]))
         assert search.found == []
+
+
+def _plain_back_propagation(table, sequence, mode, continuity, continuity_first, orientation,
+                            rng):
+    """Back propagation as plainly as it can be said: Hierholzer's walk taking, at every
+    vertex, the least unused edge by ``(tier, bridge rule, discontinuity, off orientation,
+    jittered distance, edge)`` (the two rules swapped with ``continuity_first``)."""
+    n_seq, kinds, ids = len(sequence), table.kinds, table.ids
+    seg_of = [[p for p, s in enumerate(sequence) if s.mask >> i & 1] or [n_seq]
+              for i in range(len(table))]
+    inc: dict[int, list[int]] = {}
+    for i, (u, v, _) in enumerate(table.triples):
+        inc.setdefault(u, []).append(i)
+        if v != u:
+            inc.setdefault(v, []).append(i)
+    mid = [0.5 * (table.pos[u] + table.pos[v]) for u, v, _ in table.triples]
+    prefer = [bp_module._cycle_successors(table, s.mask, 1 if orientation is None
+                                          else int(orientation[p]))
+              if s.kind == "cycle" else {} for p, s in enumerate(sequence)]
+
+    def tier(sf, cur):
+        here, nxt = cur in sf, cur + 1 in sf
+        if mode is BpMode.SWITCH and (here or nxt):
+            return (0 if here and nxt else 1 if nxt else 2), (cur + 1 if nxt else cur)
+        if here or nxt:
+            return (0 if here and nxt else 1 if here else 2), (cur if here else cur + 1)
+        ahead = [p for p in sf if p > cur + 1]
+        return (3 + min(ahead) - cur, min(ahead)) if ahead else (3, max(sf))
+
+    def key(v, f, e_in, cur):
+        rank, new = tier(seg_of[f], cur)
+        bridge, cont, d = 0, 0, 0.0
+        if e_in is not None:
+            bridge = int(cur < n_seq and sequence[cur].kind == "bridge"
+                         and kinds[f] != CELL and kinds[e_in] != TRANSIT)
+            cont = int(continuity is not None and TRANSIT not in (kinds[f], kinds[e_in])
+                       and not continuity(ids[e_in], ids[f]))
+            d = float(np.linalg.norm(mid[f] - mid[e_in]))
+            if rng is not None:
+                d *= float(rng.uniform(0.5, 1.5))
+        orient = int(new < n_seq and prefer[new].get(v, f) != f)
+        rules = (cont, bridge) if continuity_first else (bridge, cont)
+        return (rank, *rules, orient, d, f), new
+
+    used = [False] * len(table)
+    stack = [(_leftmost(table, sequence[0].nodes if sequence else frozenset(table.pos)),
+              None, 0)]
+    rev = []
+    while stack:
+        v, e_in, cur = stack[-1]
+        ranked = [key(v, f, e_in, cur) for f in inc.get(v, []) if not used[f]]
+        if not ranked:
+            stack.pop()
+            if e_in is not None:
+                u, w, k = table.triples[e_in]
+                rev.append((u, w, k) if w == v else (w, u, k))
+            continue
+        (*_, f), new = min(ranked)
+        used[f] = True
+        stack.append((table.other(f, v), f, new))
+    return rev[::-1]
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(g=_small_work_graphs(), data=st.data())
+def test_back_propagation_is_the_plain_ranking_rule(g, data):
+    """The array walk (one numba kernel, caches shared through one geometry) returns the
+    plain statement's circuit and leaves the rng where its one draw per ranked edge does,
+    for random sequences, modes, orientations and continuities."""
+    t, cycles, hier = _one_level(g)
+    # The components' segments, and any edge as a bridge of its own.
+    segments = [s for c in hierarchical_components(None, cycles, hier, table=t)
+                for s in c.segments] + [_segment(t, "bridge", i, 1 << i) for i in range(len(t))]
+    geometry = bp_module.EdgeGeometry.of(t)
+    for _ in range(data.draw(st.integers(1, 3))):
+        # Segments left out, or twice (their edges then stand in several).
+        seq = data.draw(st.lists(st.sampled_from(segments), max_size=len(segments) + 2)
+                        if segments else st.just([]))
+        mode = data.draw(st.sampled_from(BpMode))
+        orientation = data.draw(st.none() | st.lists(st.sampled_from([-1, 1]),
+                                                     min_size=len(seq), max_size=len(seq)))
+        # All, half or a third of the ordered pairs discontinuous, deterministically.
+        salt = data.draw(st.none() | st.tuples(st.integers(0, 2**16), st.integers(1, 3)))
+        continuity = None if salt is None else (lambda a, b, x=salt: hash((a, b, x[0])) % x[1] != 0)
+        seed = data.draw(st.none() | st.integers(0, 2**32))
+        for first in (False, True):
+            rngs = [None if seed is None else np.random.default_rng(seed) for _ in range(2)]
+            tour = back_propagate(None, t, seq, mode=mode, continuity=continuity,
+                                  continuity_first=first, orientation=orientation, rng=rngs[0],
+                                  geometry=geometry)
+            assert tour == _plain_back_propagation(t, seq, mode, continuity, first, orientation,
+                                                   rngs[1])
+            if seed is not None:
+                assert rngs[0].bit_generator.state == rngs[1].bit_generator.state
 
 
 # ------------------------------------------------- the baselines' plans as candidates
