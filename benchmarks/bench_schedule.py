@@ -17,6 +17,12 @@ pipeline does).  Prints one line per map and planner and the summary;
 
     python benchmarks/bench_schedule.py [--limit K] [--planners hcmr lawnmower]
         [--report benchmarks/results/schedule-2026-12-15.md]
+
+``--team N`` instead deconflicts one plan of a large team: N robots on the
+paper's site with one crack (the CLI's many-robot test), planned by the first
+of ``--planners``; it prints the planning and deconfliction times [s], the
+report and a SHA-256 of the schedule (run it under two checkouts, with
+``PYTHONPATH=<checkout>/src``, to compare their speed on the same plan).
 """
 
 from __future__ import annotations
@@ -170,6 +176,33 @@ def _versus(rows: list[dict], planners: list[str]) -> list[str]:
     return out
 
 
+def run_team(n_robots: int, planner: str) -> dict:
+    """Plan and deconflict ``n_robots`` on the paper's site with one crack (see ``--team``)."""
+    import hashlib
+    import time
+
+    import numpy as np
+
+    from doublecover.scenario import CrackNetwork
+    from doublecover.schedule import deconflict
+
+    sc = Scenario(workspace=Scenario.rectangle(4.7, 4.5),
+                  cracks=CrackNetwork((np.array([[0.5, 0.5], [2.0, 2.0]]),)),
+                  team=TeamParams(n_robots=n_robots), name=f"one-crack-{n_robots}")
+    t0 = time.perf_counter()
+    p = plan(sc, planner=planner, seed=0)
+    t1 = time.perf_counter()
+    out, rep = deconflict(p.robots, sc.robot, space=sc.centre_space)
+    t2 = time.perf_counter()
+    digest = hashlib.sha256()
+    for path in out:
+        for seg in path.segments:
+            digest.update(f"{seg.mode.value}|{seg.wait!r}|".encode() + seg.xy.tobytes())
+    return {"robots": n_robots, "planner": planner, "plan_s": t1 - t0, "deconflict_s": t2 - t1,
+            "rounds": rep.rounds, "waiting_s": rep.waiting_s, "pullovers": rep.pullovers,
+            "unresolved": rep.unresolved, "sha256": digest.hexdigest()[:16]}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--limit", type=int, default=None, help="first K maps only")
@@ -180,7 +213,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--summarise", nargs="+", default=None, metavar="JSONL",
                     help="no planning: report the rows of these files")
     ap.add_argument("--report", default=None, help="write the Markdown report here")
+    ap.add_argument("--team", type=int, default=None, metavar="N",
+                    help="deconflict one plan of N robots on a small site instead")
     args = ap.parse_args(argv)
+    if args.team is not None:
+        print(machine_line())
+        print(json.dumps(run_team(args.team, args.planners[0])))
+        return 0
     crackmaps_dir()
     settings = ScheduleSettings()
     distance = schedule_safety_distance(RobotParams())
