@@ -181,7 +181,7 @@ def test_visibility_screen_agrees_with_the_exact_test(sc: Scenario, cut: str, se
     pts = np.vstack([inner, ring, on_edge, fs.vertices[:10]])
     i, j = np.triu_indices(len(pts), 1)
     exact = shapely.covers(fs.grown, shapely.linestrings(np.stack([pts[i], pts[j]], axis=1)))
-    assert np.array_equal(fs._visible(pts, [], i, j), exact)
+    assert np.array_equal(fs._visible(pts, i, j), exact)
 
 
 def test_free_space_is_cached_per_polygon() -> None:

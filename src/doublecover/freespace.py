@@ -229,7 +229,7 @@ class FreeSpace:
             return out
         keys = [(float(x), float(y)) for x, y in pts]
         i, j = np.triu_indices(m, 1)
-        ok = self._visible(pts, keys, i, j) | (out[i, j] == 0)
+        ok = self._visible(pts, i, j) | (out[i, j] == 0)
         if ok.all():
             return out
         bi, bj = i[~ok], j[~ok]
@@ -241,8 +241,7 @@ class FreeSpace:
             out[a, b] = out[b, a] = d
         return out
 
-    def _visible(self, pts: np.ndarray, keys: list[tuple[float, float]], i: np.ndarray,
-                 j: np.ndarray) -> np.ndarray:
+    def _visible(self, pts: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """For each pair (i, j), whether the two points see each other.
 
         A segment with both ends in the polygon and clear of every obstacle
