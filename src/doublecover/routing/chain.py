@@ -134,8 +134,6 @@ class Variant:
         return float(sum(h.length for h in self.hops))
 
 
-
-
 def join_pieces(works: Sequence[Segment], joints: Sequence[Segment], kinds: Sequence[str]
                 ) -> tuple[list[Segment], list[Segment], list[str]]:
     """An open path (``joints[i]`` after ``works[i]``) with the pieces of each lane
