@@ -6,6 +6,13 @@ Prints, per team size, every planner's mean path, task time, path / lower bound,
 exploration / ideal sweep and coverage, HCMR's per-map ratios to the lawnmower,
 and per distribution and density HCMR's margins over the lawnmower and G-mSCC
 and the planner with the least mean task time.
+
+Then the headroom against the lawnmower (issue 8's acceptance asks for HCMR
+<= 0.85 x the lawnmower's path): per map, the lower bound of DESIGN stage 12
+over the lawnmower's path (no planner can go below it), HCMR's exploration and
+service without any connection over it, and the same with HCMR's exploration
+replaced by the ideal sweep of A_w at the lanes' spacing (1.9 r, not 2 r), and
+how many maps stay above 0.85 on each count.
 """
 
 from __future__ import annotations
@@ -17,6 +24,9 @@ import sys
 import numpy as np
 
 PLANNERS = ["hcmr", "g-mscc", "s-mscc", "mgreedy", "lawnmower"]
+#: Lane spacing over the footprint width 2 r (``decomposition.lanes``: at most 1.9 r apart).
+SPACING_OVER_2R = 0.95
+TARGET = 0.85
 
 
 def _f(row: dict, key: str) -> float:
@@ -67,6 +77,40 @@ def summarise(rows: list[dict], n_robots: str) -> list[str]:
     return out
 
 
+def headroom(rows: list[dict], n_robots: str) -> list[str]:
+    """How far below the lawnmower's path any plan, and HCMR's pieces, can go."""
+    by: dict[str, dict[str, dict]] = collections.defaultdict(dict)
+    for r in rows:
+        if r["n_robots"] == n_robots and r["planner"] in ("hcmr", "lawnmower"):
+            by[r["map"]][r["planner"]] = r
+    cats: dict[tuple[str, int], list[tuple[float, ...]]] = collections.defaultdict(list)
+    for v in by.values():
+        if "hcmr" not in v or "lawnmower" not in v:
+            continue
+        h, lm = v["hcmr"], _f(v["lawnmower"], "total_path_length_m")
+        explore, service = _f(h, "exploration_length_m"), _f(h, "service_length_m")
+        ideal = explore / _f(h, "exploration_to_ideal") / SPACING_OVER_2R
+        cats[(h["distribution"], int(h["density"]))].append((
+            _f(h, "lower_bound_path_m") / lm, (explore + service) / lm, (ideal + service) / lm,
+            _f(h, "total_path_length_m") / lm))
+    every = [x for xs in cats.values() for x in xs]
+    if not every:
+        return []
+    names = ("lower bound", "HCMR without connections", "ideal sweep at 1.9 r + service",
+             "HCMR")
+    out = [f"N = {n_robots}, headroom over the lawnmower's path, {len(every)} maps "
+           f"(mean of per-map ratios; maps above {TARGET})"]
+    for k, name in enumerate(names):
+        col = np.array([x[k] for x in every])
+        out.append(f"  {name:31s} mean {col.mean():.3f}  max {col.max():.3f}  "
+                   f"above {TARGET}: {int((col > TARGET).sum())}")
+    out.append("  per category: " + " / ".join(names))
+    for (dist, dens), xs in sorted(cats.items()):
+        m = np.mean(np.array(xs), axis=0)
+        out.append(f"  {dist:8s} {dens:3d}: " + " / ".join(f"{x:.3f}" for x in m))
+    return out
+
+
 def main() -> None:
     path = sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results/density-sweep/density.csv"
     with open(path, newline="", encoding="utf-8") as fh:
@@ -75,6 +119,8 @@ def main() -> None:
     print(f"{len(all_rows)} runs, {len(all_rows) - len(ok)} not ok")
     for n in sorted({r["n_robots"] for r in ok}, key=lambda s: -int(s)):
         print("\n".join(summarise(ok, n)))
+    for n in sorted({r["n_robots"] for r in ok}, key=lambda s: -int(s)):
+        print("\n".join(headroom(ok, n)))
 
 
 if __name__ == "__main__":
