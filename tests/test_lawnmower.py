@@ -89,7 +89,8 @@ def check_lawnmower(p: Plan, prep, *, own_strips: bool = True) -> None:
     # Balanced strips, and each covered by its own robot alone.
     info = p.info
     borders = info["strip_borders_m"]
-    assert len(borders) == sc.team.n_robots + 1
+    shared = info["strips"] == "one strip shared by the team"
+    assert len(borders) == (2 if shared else sc.team.n_robots + 1)
     assert all(a <= b for a, b in itertools.pairwise(borders))
     busy = [t for t in info["strip_times_s"] if t > 0]
     robot = sc.robot
@@ -97,7 +98,16 @@ def check_lawnmower(p: Plan, prep, *, own_strips: bool = True) -> None:
     edge = max((np.linalg.norm(cg.nodes[e.v] - cg.nodes[e.u]) for e in cg.edges), default=0.0)
     step = (y1 - y0 + 4 * robot.r) / robot.v_e + edge / robot.v_s
     assert max(busy) <= sum(busy) / len(busy) + step, info["strip_times_s"]
-    if own_strips and sc.start_poses is None:
+    if shared:
+        # The robots drive shares of one route over the site: together they sense it.
+        assert sc.team.n_robots > 1 and info["objective_m"] < info["strips_objective_m"]
+        assert info["strip_times_s"] == [r.duration(robot) for r in p.robots]
+        strip = vertical_strip(sc.workspace, *borders)
+        seen = shapely.union_all([_geometry(r.xy()).buffer(robot.r, quad_segs=16)
+                                  for r in p.robots if r.segments])
+        assert strip.difference(seen).area <= 1e-6 * strip.area
+        assert all(u <= 1e-6 * sc.workspace.area for u in info["strip_uncovered_m2"])
+    elif own_strips and sc.start_poses is None:
         for r, a, b, t in zip(p.robots, borders[:-1], borders[1:], info["strip_times_s"],
                               strict=True):
             assert r.duration(sc.robot) == pytest.approx(t, rel=1e-9)
@@ -153,6 +163,45 @@ def test_non_convex_and_slanted_sites(ws, n):
     ])
     sc = Scenario(workspace=ws, cracks=cracks, team=TeamParams(n_robots=n))
     check_lawnmower(*_plan(sc))
+
+
+def test_many_robots_share_one_strip():
+    # Twelve robots on the paper's 4.7 m site: strips 0.39 m wide, narrower than the
+    # 0.45 m band one lane needs, would each drive a whole lane.  The team shares one
+    # route over the site instead, cut by the split, and is quicker than in strips.
+    sc = _scenario(4, n=12)
+    p, prep = _plan(sc)
+    check_lawnmower(p, prep)
+    assert p.info["strips"] == "one strip shared by the team"
+    assert p.info["objective_m"] < p.info["strips_objective_m"]
+    one = plan(sc.replace(team=TeamParams(n_robots=1)), planner="lawnmower", seed=0,
+               prepared=prep)
+    # Sharing one route drops moves between the shares and adds none.
+    assert p.metrics["total_path_length_m"] <= one.metrics["total_path_length_m"] + 1e-9
+
+
+def test_route_chain_is_the_route_closed():
+    from doublecover.routing.chain import CONNECTION, HOP
+    from doublecover.routing.lawnmower.strips import _StripRoutes
+
+    sc = _scenario(6)
+    prep = prepare(sc)
+    routes = _StripRoutes(prep.problem)
+    whole = routes.plan_one(0.0, 4.7)
+    chain = whole.chain(routes.moves)
+    assert chain is not None and len(chain.joints) == len(chain.works)
+    # Works and non-empty joints, interleaved, are the route; the last joint closes it.
+    driven = [seg for w, j in zip(chain.works, chain.joints[:-1], strict=False)
+              for seg in (w, j) if seg.length > 0.0 or seg is w] + [chain.works[-1]]
+    assert len(driven) == len(whole.segments)
+    for a, b in zip(driven, whole.segments, strict=True):
+        assert a.mode is b.mode and np.array_equal(a.xy, b.xy)
+    np.testing.assert_array_equal(chain.joints[-1].xy[0], whole.segments[-1].xy[-1])
+    np.testing.assert_array_equal(chain.joints[-1].xy[-1], whole.segments[0].xy[0])
+    assert chain.length == pytest.approx(whole.length + chain.joints[-1].length, rel=1e-12)
+    kinds = {k for k, j in zip(chain.joint_kinds, chain.joints, strict=True) if j.length > 0}
+    assert kinds <= {HOP, CONNECTION} and HOP in kinds
+    assert [w.mode for w in chain.works].count(Mode.SERVICE) == len(prep.problem.crack_graph.edges)
 
 
 def test_start_poses_are_used():

@@ -65,6 +65,19 @@ Algorithm
    :func:`~doublecover.routing.split.assign_starts` (as in every planner;
    a route may be driven backwards), drive there first and, with
    ``team.return``, back at the end.
+7. **One shared strip** (:func:`_shared_strip`).  With N > 1 the whole site
+   is also planned as one strip (steps 2-4), its route closed into a chain
+   and cut into N time-balanced shares by the split every tour-based
+   planner uses (:func:`~doublecover.routing.split.split_chain`: at its
+   moves, inside lanes in pieces of
+   :attr:`~doublecover.routing.Conditions.lane_piece`, never inside a
+   service segment; depots as there).  The robots then drive one route
+   one after another, as a field team does when strips would be narrower
+   than the lanes they need.  It replaces the N strips when its
+   ``sum L + alpha max t_f`` is lower.  N strips round each strip's bands
+   up on their own and cannot move a robot's share by less than a band;
+   with N = 12 on the paper's 4.7 m site each strip is narrower than one
+   band and drives a whole lane.
 
 Choices
 -------
@@ -128,8 +141,11 @@ from doublecover.routing.lawnmower.strips import SWEEP_STEPS as SWEEP_STEPS
 from doublecover.routing.lawnmower.strips import SWEEP_XTOL as SWEEP_XTOL
 from doublecover.routing.lawnmower.strips import _balanced_borders, _StripRoutes
 from doublecover.routing.lawnmower.trails import crack_trails
-from doublecover.routing.split import assign_starts
+from doublecover.routing.split import Split, assign_starts, split_chain
 from doublecover.trajectory import RobotPath
+
+#: The shared strip replaces the N strips only when its objective is lower by this fraction.
+SHARED_RTOL = 1e-9
 
 __all__ = ["Piece", "StripPlan", "crack_trails", "order_pieces", "plan_lawnmower",
            "service_footprints", "strip_lanes"]
@@ -150,7 +166,7 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
     -------
     RoutingResult
         Robot i owns strip i, left to right (unless start poses reassign
-        them).  ``connection_length`` is the transit between work pieces
+        them), or share i of the one shared strip (``info["strips"]``).  ``connection_length`` is the transit between work pieces
         (lane hops and approaches from start poses excluded); ``info`` holds
         the strip borders, their nominal times and ratio, and piece counts.
     """
@@ -159,8 +175,71 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
     strips = routes.plan_strips(borders)
     if problem.conditions.vrp is not None and not problem.conditions.paper:
         strips = routes.reordered(strips)
-    return _routing_result(problem, borders, strips, sweeps=sweeps, n_plans=len(routes.memo),
-                           objective=routes.objective(strips))
+    objective = routes.objective(strips)
+    shared = _shared_strip(problem, routes)
+    if shared is not None and shared[1].objective < objective - SHARED_RTOL * abs(objective):
+        whole, split = shared
+        return _shared_result(problem, whole, split, n_plans=len(routes.memo),
+                              strips_objective=objective)
+    res = _routing_result(problem, borders, strips, sweeps=sweeps, n_plans=len(routes.memo),
+                          objective=objective)
+    if shared is not None:
+        res.info["shared_strip_objective_m"] = float(shared[1].objective)
+    return res
+
+
+def _shared_strip(problem: PlanningProblem, routes: _StripRoutes
+                  ) -> tuple[StripPlan, Split] | None:
+    """The whole site as one strip, its route cut into N time-balanced shares.
+
+    What a field team does when strips one robot wide would be narrower than
+    the lanes they need, or round up badly: one lawnmower route over the
+    site, driven by the robots one after another along it.  The route is
+    closed into a chain and cut by the split every tour-based planner uses
+    (:func:`~doublecover.routing.split.split_chain`: cuts at its moves or,
+    with :attr:`~doublecover.routing.Conditions.lane_piece`, inside lanes;
+    never inside a service segment).  None with one robot or no work.
+    """
+    sc = problem.scenario
+    if sc.team.n_robots < 2:
+        return None
+    x_lo, _, x_hi, _ = sc.workspace.bounds
+    whole = routes.plan_one(x_lo, x_hi)
+    if problem.conditions.vrp is not None and not problem.conditions.paper:
+        whole = routes.reordered([whole])[0]
+    chain = whole.chain(routes.moves)
+    if chain is None:
+        return None
+    cond = problem.conditions
+    if cond.lane_piece is not None and not cond.paper and problem.start_positions() is None:
+        chain = chain.subdivided(cond.lane_piece)
+    split = split_chain(chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
+                        polish=cond.polish and not cond.paper,
+                        start_positions=problem.start_positions(), workspace=sc.workspace,
+                        returns=problem.returns)
+    return whole, split
+
+
+def _shared_result(problem: PlanningProblem, whole: StripPlan, split: Split, *, n_plans: int,
+                   strips_objective: float) -> RoutingResult:
+    """The plan of :func:`_shared_strip` and the planner's ``info``."""
+    sc = problem.scenario
+    times = [p.duration(sc.robot) for p in split.robots]
+    busy = [t for t in times if t > 0]
+    return RoutingResult(split.robots, float(split.connection_length), info={
+        "strips": "one strip shared by the team",
+        "strip_borders_m": [float(whole.x0), float(whole.x1)],
+        "strip_times_s": [float(t) for t in times],
+        "strip_time_ratio": float(max(busy) / min(busy)) if busy else 1.0,
+        "strip_uncovered_m2": [_uncovered(vertical_strip(sc.workspace, whole.x0, whole.x1),
+                                          whole.segments, sc.robot.r)],
+        "balance_sweeps": 0,
+        "strip_plans": n_plans,
+        "objective_m": float(split.objective),
+        "strips_objective_m": float(strips_objective),
+        "n_lanes": int(whole.n_lanes),
+        "n_crack_trails": int(whole.n_trails),
+        "n_crack_edges": len(problem.crack_graph.edges)})
 
 
 def _routing_result(problem: PlanningProblem, borders: Sequence[float],

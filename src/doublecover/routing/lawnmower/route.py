@@ -21,6 +21,7 @@ from doublecover.geometry import distance_matrix
 from doublecover.graphs import free_path, polyline_length
 from doublecover.routing import PlanningProblem
 from doublecover.routing.baselines import vertical_strip
+from doublecover.routing.chain import CONNECTION, HOP, Chain
 from doublecover.routing.lawnmower.lanes import strip_lanes
 from doublecover.routing.lawnmower.pieces import Piece, _lane_piece
 from doublecover.routing.ordering import order_ends
@@ -109,6 +110,10 @@ class StripPlan:
         Length of the transit connections [m] (hops between lanes excluded).
     length : float
         Path length [m].
+    move_kinds : tuple of str or None
+        Per segment: None for work (a lane piece or a service segment), the
+        joint kind of a move between pieces otherwise (``"hop"`` between
+        neighbouring lanes, ``"connection"`` for a transit).
     """
 
     x0: float
@@ -119,6 +124,33 @@ class StripPlan:
     duration: float
     connection_length: float
     length: float
+    move_kinds: tuple[str | None, ...] = ()
+
+    def chain(self, moves: _Moves) -> Chain | None:
+        """The route closed into a :class:`~doublecover.routing.chain.Chain` for the split.
+
+        Works are its lane pieces and service segments, joints its moves
+        (zero-length ones between contiguous works) and, last, the move from
+        its end back to its start.  None for an empty route.
+        """
+        works: list[Segment] = []
+        joints: list[Segment | None] = []
+        kinds: list[str] = []
+        for seg, kind in zip(self.segments, self.move_kinds, strict=True):
+            if kind is None:
+                if works and joints[-1] is None:  # contiguous works
+                    p = works[-1].xy[-1]
+                    joints[-1], kinds[-1] = Segment(Mode.TRANSIT, np.vstack([p, p])), CONNECTION
+                works.append(seg)
+                joints.append(None)
+                kinds.append("")
+            else:
+                joints[-1], kinds[-1] = seg, kind
+        if not works:
+            return None
+        back = Segment(Mode.TRANSIT, moves.path(works[-1].xy[-1], works[0].xy[0]))
+        joints[-1], kinds[-1] = back, CONNECTION
+        return Chain(tuple(works), tuple(j for j in joints if j is not None), tuple(kinds))
 
 
 def _rotate_closed(pieces: list[Piece], reverse: list[bool], D_point: Callable[
@@ -172,6 +204,7 @@ def _plan_strip(problem: PlanningProblem, x0: float, x1: float, trails: list[Pie
     route = _rotate_closed(route, back, d)
     spacing = 2.0 * H_MAX_FRACTION * robot.r * (1.0 + 1e-9)
     segs: list[Segment] = []
+    kinds: list[str | None] = []
     conn = 0.0
     for t, pc in enumerate(route):
         if t > 0:
@@ -181,14 +214,17 @@ def _plan_strip(problem: PlanningProblem, x0: float, x1: float, trails: list[Pie
                 hop = prev.is_lane and pc.is_lane and abs(prev.lane_x - pc.lane_x) <= spacing
                 move = Segment(Mode.EXPLORE if hop else Mode.TRANSIT, moves.path(p, q))
                 segs.append(move)
+                kinds.append(HOP if hop else CONNECTION)
                 if not hop:
                     conn += move.length
-        segs += pc.driven(back[t])
+        driven = pc.driven(back[t])
+        segs += driven
+        kinds += [None] * len(driven)
     lengths = np.array([s.length for s in segs])
     slow = np.array([s.mode is Mode.SERVICE for s in segs])
     duration = lengths[~slow].sum() / robot.v_e + lengths[slow].sum() / robot.v_s
     return StripPlan(x0, x1, tuple(segs), len(lane_pieces), len(trails), float(duration),
-                     float(conn), float(lengths.sum()))
+                     float(conn), float(lengths.sum()), tuple(kinds))
 
 
 def _boustrophedon(lanes: list[Piece]) -> list[Piece]:
