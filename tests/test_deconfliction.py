@@ -201,25 +201,22 @@ def test_hcmr_alternatives_are_built_no_dearer_than_ranked() -> None:
         assert serviced == pytest.approx(service, rel=1e-9), alt.name
 
 
-@pytest.mark.slow
 def test_a_finished_robot_in_a_team_mates_way_is_parked() -> None:
-    """On Gaussian1/s5_90 (N = 3) the lawnmower's robot 0 ends where robot 1 still has to
-    sweep for half a minute: no wait helps (a finished robot never leaves), so the
-    deconfliction parks it beside its end, and the plan has no close approach left."""
-    from doublecover.cli import load_scenario
-    from shared_maps import SKIP_REASON, shared_dir
-
-    root = shared_dir()
-    if root is None:
-        pytest.skip(SKIP_REASON)
-    path = root / "data" / "crackmaps" / "gaussian" / "Gaussian1" / "myCrackGauss_s5_90.mat"
-    sc, _ = load_scenario(path, n_robots=3, workspace=None, scale=None, config=None,
-                          sweep_angle=None)
-    p = plan(sc, planner="lawnmower", deconflict=True)
-    rep = p.info["deconfliction"]
-    assert rep["parks"] >= 1 and rep["unresolved"] == 0
-    assert p.metrics["conflicts_timed"] == 0
-    assert_plan_ok(p)
+    """Robot 0 ends after 10 s on the lane robot 1 sweeps from 20 s on: no wait helps
+    (a finished robot never leaves) and no pull-over either (robot 1's own path runs
+    through the end), so the deconfliction parks robot 0 beside its end.  (The
+    lawnmower's strips on Gaussian1/s5_90, N = 3, did this before it shared a strip.)"""
+    a = RobotPath((Segment(Mode.EXPLORE, [(0.0, 0.0), (1.0, 0.0)]),))
+    b = RobotPath((Segment(Mode.EXPLORE, [(3.0, 2.0), (3.0, 0.0)]),
+                   Segment(Mode.EXPLORE, [(3.0, 0.0), (-1.0, 0.0)])))
+    assert timed_conflicts((a, b), ROBOT, distance=D)
+    out, rep = deconflict((a, b), ROBOT, space=SPACE)
+    assert rep.parks >= 1 and rep.unresolved == 0
+    assert timed_conflicts(out, ROBOT, distance=D) == []
+    # Robot 0 keeps its work and only drives on at the end; robot 1 keeps its path.
+    assert out[0].segments[0] is a.segments[0] and out[0].segments[-1].mode is Mode.TRANSIT
+    assert [s.xy.tolist() for s in out[1].segments if s.mode is not Mode.WAIT] == [
+        s.xy.tolist() for s in b.segments]
 
 
 def test_append_park_ends_beside_the_old_end() -> None:

@@ -297,9 +297,11 @@ def reductions(summary: Sequence[Mapping[str, Any]], planner: str, *, n_robots: 
 
 def density_markdown(summary: Sequence[Mapping[str, Any]], planners: Sequence[str],
                      n_runs: int, failed: Sequence[Mapping[str, Any]]) -> str:
+    teams = sorted({int(r["n_robots"]) for r in summary}, reverse=True)
     lines = ["# Fig. 9: path length and task time against crack density", "", SETUP_NOTE, "",
-             f"{n_runs} runs; every shared map of each category; N = 3 and N = 1 (task time of "
-             "N = 1 divided by 3 in `time_norm`).", "", machine_line(), "",
+             f"{n_runs} runs; every shared map of each category; N = "
+             + " and N = ".join(str(n) for n in teams)
+             + " (single-robot task times divided by 3 in `time_norm`).", "", machine_line(), "",
              "| dist | density | planner | N | maps | path mean | path std | time mean | "
              "time std | time_norm mean | min sensor | min filling |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
