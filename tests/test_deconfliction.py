@@ -219,6 +219,21 @@ def test_a_finished_robot_in_a_team_mates_way_is_parked() -> None:
         s.xy.tolist() for s in b.segments]
 
 
+def test_ends_exempt_as_the_metric_exempts_them() -> None:
+    """Two ends 0.48 m apart: farther than the safety distance D (0.467 m), nearer than D
+    plus the schedule's margin.  Only ends closer than D are a shared end where parked
+    robots conflict with no one, for the deconfliction as for ``conflicts_timed``: robot
+    1 drives past robot 0, parked at its end, and that close approach is resolved."""
+    a = RobotPath((Segment(Mode.EXPLORE, [(-1.0, 0.0), (0.0, 0.0)]),))
+    b = RobotPath((Segment(Mode.EXPLORE, [(2.0, 0.3), (0.3, 0.3)]),
+                   Segment(Mode.EXPLORE, [(0.3, 0.3), (0.48, 0.0)])))
+    assert D < 0.48 < D + 0.03
+    assert timed_conflicts((a, b), ROBOT, distance=D)
+    out, rep = deconflict((a, b), ROBOT, space=SPACE)
+    assert rep.unresolved == 0
+    assert timed_conflicts(out, ROBOT, distance=D) == []
+
+
 def test_append_park_ends_beside_the_old_end() -> None:
     from doublecover.schedule import append_park
 

@@ -63,14 +63,17 @@ class _Search:
     """The wait search of one deconfliction: timelines, exemptions and settings."""
 
     def __init__(self, paths: list[RobotPath], robot: RobotParams, settings: ScheduleSettings,
-                 distance: float, depots: np.ndarray, space: BaseGeometry | None = None) -> None:
+                 distance: float, space: BaseGeometry | None = None) -> None:
         self.paths = paths
         self.space = space
         self.pulls = 0
         self.robot = robot
         self.s = settings
         self.d = distance
-        self.exempt = Exempt(depots)
+        # Shared starts and ends at the safety distance itself, not with the margin: the
+        # plan's conflicts_timed exempts those (a margin would exempt more).
+        self.shared = settings.distance(robot)
+        self.exempt = Exempt(depot_points(tuple(paths), self.shared))
         # Long enough to serialise the whole team (the fallback's last resort).
         total = float(sum(p.duration(robot) for p in paths))
         self.max_wait = settings.max_wait if settings.max_wait is not None else total + 60.0
@@ -287,7 +290,7 @@ class _Search:
 
     def conflicts(self) -> list[Conflict]:
         return timed_conflicts(tuple(self.paths), self.robot, distance=self.d, dt=self.s.dt,
-                               memo=self.memo)
+                               shared=self.shared, memo=self.memo)
 
 
 @numba.njit(cache=True)
@@ -392,7 +395,7 @@ def deconflict(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     s = settings or ScheduleSettings()
     d = s.distance(robot) + s.margin
     before = makespan(robots, robot)
-    search = _Search(list(robots), robot, s, d, depot_points(robots, d), space)
+    search = _Search(list(robots), robot, s, d, space)
     rounds = _greedy(search, len(robots), s.max_rounds, lookahead=s.lookahead)
     fallback = _priority_fallback(search, len(robots)) if search.conflicts() else 0
     parks = _park(search, len(robots)) if search.conflicts() else 0

@@ -290,9 +290,15 @@ def _grid(robots: tuple[RobotPath, ...], robot: RobotParams, dt: float) -> np.nd
 
 
 def timed_conflicts(robots: tuple[RobotPath, ...], robot: RobotParams, *,
-                    distance: float, dt: float = 0.1,
+                    distance: float, dt: float = 0.1, shared: float | None = None,
                     memo: ConflictMemo | None = None) -> list[Conflict]:
     """Every close approach (a run of samples closer than ``distance``), by start time.
+
+    A robot parked at a shared start or end (:func:`depot_points`: two or more
+    closer than ``shared``, default ``distance``) conflicts with no one.  A
+    deconfliction that keeps a margin above the safety distance passes the safety
+    distance itself as ``shared``, so that it exempts exactly the points the
+    plan's ``conflicts_timed`` metric exempts.
 
     ``memo`` (one per sequence of calls, e.g. a deconfliction's search) keeps each
     robot's samples and each pair's approaches for the paths it has seen: a call
@@ -309,7 +315,7 @@ def timed_conflicts(robots: tuple[RobotPath, ...], robot: RobotParams, *,
     [((0, 1), 2.8)]
     """
     grid = _grid(robots, robot, dt)
-    depots = depot_points(robots, distance)
+    depots = depot_points(robots, distance if shared is None else shared)
     memo = ConflictMemo() if memo is None else memo
     memo.settle((len(grid), dt, distance, robot, depots.tobytes()))
     exempt = Exempt(depots)

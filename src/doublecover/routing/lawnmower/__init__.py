@@ -166,9 +166,10 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
     -------
     RoutingResult
         Robot i owns strip i, left to right (unless start poses reassign
-        them), or share i of the one shared strip (``info["strips"]``).  ``connection_length`` is the transit between work pieces
-        (lane hops and approaches from start poses excluded); ``info`` holds
-        the strip borders, their nominal times and ratio, and piece counts.
+        them), or share i of the one shared strip (``info["strips"]``).
+        ``connection_length`` is the transit between work pieces (lane hops
+        and approaches from start poses excluded); ``info`` holds the strip
+        borders, their nominal times and ratio, and piece counts.
     """
     routes = _StripRoutes(problem)
     borders, sweeps = _balanced_borders(problem, routes)
