@@ -178,6 +178,15 @@ def test_many_robots_share_one_strip():
                prepared=prep)
     # Sharing one route drops moves between the shares and adds none.
     assert p.metrics["total_path_length_m"] <= one.metrics["total_path_length_m"] + 1e-9
+    # The strips stay an alternative for the deconfliction, built as ranked.
+    from doublecover.routing import get_planner
+
+    res = get_planner("lawnmower")(prep.problem, np.random.default_rng(0))
+    (alt,) = res.alternatives
+    built = alt.build()
+    assert alt.name == "strips" and built.info["strips"] == "time-balanced vertical strips"
+    assert built.info["objective_m"] == alt.objective == p.info["strips_objective_m"]
+    assert len(built.robots) == 12 and not built.alternatives
 
 
 def test_route_chain_is_the_route_closed():

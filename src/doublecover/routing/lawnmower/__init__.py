@@ -118,11 +118,13 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from collections.abc import Sequence
 
 import numpy as np
 
-from doublecover.routing import PlanningProblem, RoutingResult
+from doublecover.routing import Alternative, PlanningProblem, RoutingResult
 from doublecover.routing.baselines import vertical_strip
 from doublecover.routing.lawnmower.lanes import COVER_RTOL as COVER_RTOL
 from doublecover.routing.lawnmower.lanes import NEED_FRACTION as NEED_FRACTION
@@ -178,15 +180,22 @@ def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> Routin
         strips = routes.reordered(strips)
     objective = routes.objective(strips)
     shared = _shared_strip(problem, routes)
-    if shared is not None and shared[1].objective < objective - SHARED_RTOL * abs(objective):
-        whole, split = shared
-        return _shared_result(problem, whole, split, n_plans=len(routes.memo),
-                              strips_objective=objective)
-    res = _routing_result(problem, borders, strips, sweeps=sweeps, n_plans=len(routes.memo),
-                          objective=objective)
-    if shared is not None:
-        res.info["shared_strip_objective_m"] = float(shared[1].objective)
-    return res
+    n_plans = len(routes.memo)
+    in_strips = functools.partial(_routing_result, problem, borders, strips, sweeps=sweeps,
+                                  n_plans=n_plans, objective=objective)
+    if shared is None:
+        return in_strips()
+    whole, split = shared
+    in_one = functools.partial(_shared_result, problem, whole, split, n_plans=n_plans,
+                               strips_objective=objective)
+    # The other layout is an alternative the pipeline's deconfliction may prefer.
+    if split.objective < objective - SHARED_RTOL * abs(objective):
+        return dataclasses.replace(in_one(), alternatives=(
+            Alternative("strips", objective, in_strips),))
+    res = in_strips()
+    res.info["shared_strip_objective_m"] = float(split.objective)
+    return dataclasses.replace(res, alternatives=(
+        Alternative("shared strip", float(split.objective), in_one),))
 
 
 def _shared_strip(problem: PlanningProblem, routes: _StripRoutes
