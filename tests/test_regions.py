@@ -61,6 +61,8 @@ def check_regions(sc: Scenario, k: int, planner: str, seed: int = 0) -> None:
     assert sum(r.robots for r in regions if groups.count(r.group) == 1) \
         + len({g for g in groups if groups.count(g) > 1}) == sc.team.n_robots
     assert all(r.robots == 1 for r in regions if groups.count(r.group) > 1)
+    # Every region has cracks to service (a region without any is no scenario).
+    assert all(r.cracks for r in regions)
     # Crack pieces: the cracks, cut at region borders, nothing lost.
     pieces = sum(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
                  for r in regions for p in r.cracks)
@@ -93,6 +95,18 @@ def test_region_joined_plans_hold_the_invariants(site, n, k, planner):
 @given(site=mosaic_sites(), n=st.integers(1, 5), k=st.integers(2, 5))
 def test_region_joined_plans_hold_the_invariants_quick(site, n, k):
     check_regions(_site(*site, n), k, "lawnmower")
+
+
+def test_no_cut_just_past_the_last_crack_of_a_side():
+    """Hypothesis found it: 4 robots, 6 regions on a 3 m site.  The lower left
+    quarter's crack ends at x = 0.6823 and a cut at x = 0.686 left the side right of
+    it with 1 ulp of crack length by the cut's sum and no crack piece at all."""
+    import json
+    from pathlib import Path
+
+    data = json.loads((Path(__file__).parent / "fixtures" / "regions"
+                       / "crack-free-side.json").read_text())
+    check_regions(Scenario.from_dict(data), 6, "lawnmower")
 
 
 def test_hcmr_regions_with_more_robots_than_regions_and_fewer():

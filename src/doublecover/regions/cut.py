@@ -12,7 +12,7 @@ from shapely.geometry import LineString, Polygon, box
 
 from doublecover.errors import InvalidScenarioError
 from doublecover.pipeline import to_planning_frame
-from doublecover.routing.baselines import clip_cracks
+from doublecover.routing.baselines import MIN_PIECE, clip_cracks
 from doublecover.scenario import CrackNetwork, RobotParams, Scenario
 
 #: Default nominal work per region [s] (``region_work``) on large sites: about one
@@ -41,6 +41,9 @@ CANDIDATES_PER_LEAF = 40
 MAX_CANDIDATES = 40_000
 #: Cut lines lie on whole millimetres (decimals of a metre).
 CUT_DECIMALS = 3
+#: Least crack length [m] a cut must leave on each side (ten times the shortest
+#: piece :func:`~doublecover.routing.baselines.clip_cracks` keeps).
+MIN_SIDE_CRACK_M = 10 * MIN_PIECE
 
 
 def nominal_work(area: float | np.ndarray, crack_length: float | np.ndarray,
@@ -270,7 +273,11 @@ def _cut_line(ws: Polygon, cell: tuple[float, float, float, float], segs: _Segme
     miss = np.abs(w_lo - frac * total) / np.maximum(total / k, 1e-12)
     crossings = (np.searchsorted(np.sort(smin), cand, side="left")
                  - np.searchsorted(np.sort(smax), cand, side="right"))
-    both = (len_lo > 0) & (len_lo < len_all)
+    # Both sides must hold cracks.  len_lo sums the segments in another order than
+    # len_all: a line just past every crack gave len_lo = len_all - 1 ulp, and a
+    # region with no crack piece at all (which no scenario may be).
+    eps = max(MIN_SIDE_CRACK_M, 1e-9 * len_all)
+    both = (len_lo > eps) & (len_lo < len_all - eps)
     window = both & (miss <= miss[both].min() + BALANCE_WINDOW) if both.any() else both
     rank = np.lexsort((miss, np.where(window, crossings, np.iinfo(np.int64).max)))
     for i in rank[: 8]:
