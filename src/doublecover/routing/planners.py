@@ -10,7 +10,9 @@
   unserved crack edge;
 - ``lawnmower``: the practitioner's baseline, N time-balanced vertical
   strips, each mowed by boustrophedon lanes with its cracks serviced on the
-  way, ordered by 2-opt / or-opt (:mod:`doublecover.routing.lawnmower`).
+  way, ordered by 2-opt / or-opt, or one such strip over the whole site cut
+  into N time-balanced shares, whichever costs less
+  (:mod:`doublecover.routing.lawnmower`).
 """
 
 from __future__ import annotations

@@ -154,7 +154,7 @@ __all__ = ["Piece", "StripPlan", "crack_trails", "order_pieces", "plan_lawnmower
 
 
 def plan_lawnmower(problem: PlanningProblem, rng: np.random.Generator) -> RoutingResult:
-    """The lawnmower: N time-balanced strips, each mowed and its cracks serviced.
+    """The lawnmower: N time-balanced strips (or one, shared), mowed and their cracks serviced.
 
     Parameters
     ----------
