@@ -234,6 +234,25 @@ def test_ends_exempt_as_the_metric_exempts_them() -> None:
     assert timed_conflicts(out, ROBOT, distance=D) == []
 
 
+def test_a_team_mate_parked_at_a_shared_start_all_along_limits_no_stand() -> None:
+    """Robots 1 and 2 wait 100 s at a shared start (a depot: exempt).  Measuring where
+    robot 0 could stand during the first 5 s must skip robot 1, not fail on it (the
+    lawnmower's 200-robot team stopped there with an empty argmax)."""
+    from doublecover.schedule.deconfliction import _Search
+    from doublecover.schedule.timing import ScheduleSettings
+
+    a = RobotPath((Segment(Mode.EXPLORE, [(0.0, 0.0), (1.0, 0.0)]),))
+    b = RobotPath((Segment.waiting((3.0, 3.0), 100.0),
+                   Segment(Mode.EXPLORE, [(3.0, 3.0), (3.0, 4.0)])))
+    c = RobotPath((Segment.waiting((3.0, 3.1), 100.0),
+                   Segment(Mode.EXPLORE, [(3.0, 3.1), (2.0, 3.1)])))
+    search = _Search([a, b, c], ROBOT, ScheduleSettings(), D + 0.03, SPACE)
+    pts = np.array([[0.5, 0.5], [2.9, 3.0]])
+    assert search._standing_limits([1, 2], 0.0, pts, 50).tolist() == [50, 50]
+    # A robot that is not parked does limit a point next to it.
+    assert search._standing_limits([0], 0.0, np.array([[0.2, 0.1]]), 50).tolist() == [-1]
+
+
 def test_append_park_ends_beside_the_old_end() -> None:
     from doublecover.schedule import append_park
 

@@ -282,6 +282,8 @@ class _Search:
             lo = self.lines[o]
             po = lo.at(cols)
             ok = ~self.exempt.mask(lo, cols, po)
+            if not ok.any():  # parked at a shared start or end all along: in no one's way
+                continue
             gap = po[None, ok, :] - pts[:, None, :]
             hit = np.hypot(gap[..., 0], gap[..., 1]) < self.d
             first = np.where(hit.any(axis=1), m[ok][np.argmax(hit, axis=1)] - 1, n_k)
