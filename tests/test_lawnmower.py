@@ -168,7 +168,7 @@ def test_non_convex_and_slanted_sites(ws, n):
 def test_many_robots_share_one_strip():
     # Twelve robots on the paper's 4.7 m site: strips 0.39 m wide, narrower than the
     # 0.45 m band one lane needs, would each drive a whole lane.  The team shares one
-    # route over the site instead, cut by the split, and is quicker than in strips.
+    # route over the site instead, cut by the split: cheaper on the objective.
     sc = _scenario(4, n=12)
     p, prep = _plan(sc)
     check_lawnmower(p, prep)
