@@ -234,22 +234,11 @@ def _shared_result(problem: PlanningProblem, whole: StripPlan, split: Split, *, 
                    strips_objective: float) -> RoutingResult:
     """The plan of :func:`_shared_strip` and the planner's ``info``."""
     sc = problem.scenario
-    times = [p.duration(sc.robot) for p in split.robots]
-    busy = [t for t in times if t > 0]
-    return RoutingResult(split.robots, float(split.connection_length), info={
-        "strips": "one strip shared by the team",
-        "strip_borders_m": [float(whole.x0), float(whole.x1)],
-        "strip_times_s": [float(t) for t in times],
-        "strip_time_ratio": float(max(busy) / min(busy)) if busy else 1.0,
-        "strip_uncovered_m2": [_uncovered(vertical_strip(sc.workspace, whole.x0, whole.x1),
-                                          whole.segments, sc.robot.r)],
-        "balance_sweeps": 0,
-        "strip_plans": n_plans,
-        "objective_m": float(split.objective),
-        "strips_objective_m": float(strips_objective),
-        "n_lanes": int(whole.n_lanes),
-        "n_crack_trails": int(whole.n_trails),
-        "n_crack_edges": len(problem.crack_graph.edges)})
+    info = _info(problem, "one strip shared by the team", [whole.x0, whole.x1],
+                 [p.duration(sc.robot) for p in split.robots], [whole], sweeps=0,
+                 n_plans=n_plans, objective=split.objective)
+    return RoutingResult(split.robots, float(split.connection_length),
+                         info={**info, "strips_objective_m": float(strips_objective)})
 
 
 def _routing_result(problem: PlanningProblem, borders: Sequence[float],
@@ -259,25 +248,33 @@ def _routing_result(problem: PlanningProblem, borders: Sequence[float],
     sc = problem.scenario
     ws = sc.workspace
     paths = [list(s.segments) for s in strips]
-    uncovered = [_uncovered(vertical_strip(ws, s.x0, s.x1), s.segments, sc.robot.r)
-                 for s in strips]
     starts = problem.start_positions()
     if starts is not None:
         paths = assign_starts(paths, starts, ws, returns=problem.returns, robot=sc.robot,
                               alpha=sc.team.alpha)
-    times = [s.duration for s in strips]
-    busy = [t for t in times if t > 0]
     return RoutingResult(
         tuple(RobotPath(tuple(p)) for p in paths),
         float(sum(s.connection_length for s in strips)),
-        info={"strips": "time-balanced vertical strips",
-              "strip_borders_m": [float(b) for b in borders],
-              "strip_times_s": [float(t) for t in times],
-              "strip_time_ratio": float(max(busy) / min(busy)) if busy else 1.0,
-              "strip_uncovered_m2": uncovered,
-              "balance_sweeps": sweeps,
-              "strip_plans": n_plans,
-              "objective_m": float(objective),
-              "n_lanes": int(sum(s.n_lanes for s in strips)),
-              "n_crack_trails": int(sum(s.n_trails for s in strips)),
-              "n_crack_edges": len(problem.crack_graph.edges)})
+        info=_info(problem, "time-balanced vertical strips", borders,
+                   [s.duration for s in strips], strips, sweeps=sweeps, n_plans=n_plans,
+                   objective=objective))
+
+
+def _info(problem: PlanningProblem, layout: str, borders: Sequence[float],
+          times: Sequence[float], strips: Sequence[StripPlan], *, sweeps: int, n_plans: int,
+          objective: float) -> dict:
+    """The planner's ``info``: the layout, its strips' borders and robots' times."""
+    sc = problem.scenario
+    busy = [t for t in times if t > 0]
+    return {"strips": layout,
+            "strip_borders_m": [float(b) for b in borders],
+            "strip_times_s": [float(t) for t in times],
+            "strip_time_ratio": float(max(busy) / min(busy)) if busy else 1.0,
+            "strip_uncovered_m2": [_uncovered(vertical_strip(sc.workspace, s.x0, s.x1),
+                                              s.segments, sc.robot.r) for s in strips],
+            "balance_sweeps": sweeps,
+            "strip_plans": n_plans,
+            "objective_m": float(objective),
+            "n_lanes": int(sum(s.n_lanes for s in strips)),
+            "n_crack_trails": int(sum(s.n_trails for s in strips)),
+            "n_crack_edges": len(problem.crack_graph.edges)}
