@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+from typing import Any
 
 import matplotlib
+import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
@@ -19,6 +21,7 @@ from doublecover.plotting.simulation import (
     plot_trajectories,
     save_simulation_figure,
 )
+from doublecover.trajectory import Mode
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "doublecover"
 
@@ -55,6 +58,40 @@ def test_a_robot_has_the_same_colour_in_plan_and_simulation(crossing: Simulation
     finally:
         plt.close(fig)
     assert robot_color(len(ROBOT_COLORS)) == robot_color(0)
+
+
+def test_the_plan_picture_draws_every_segment_once_in_its_style(
+        crossing: SimulationResult) -> None:
+    import matplotlib.pyplot as plt
+
+    plan = crossing.plan
+    fig, ax = plt.subplots()
+    try:
+        plot_plan(plan, ax)
+        drawn: dict[tuple[Any, ...], list[tuple[Any, ...]]] = {}
+        for coll in ax.collections:
+            solid = all(dashes is None for _, dashes in coll.get_linestyle())
+            key = (tuple(to_rgba(coll.get_color()[0])), solid)
+            drawn.setdefault(key, []).extend(
+                tuple(np.round(xy, 9).ravel()) for xy in coll.get_segments())
+    finally:
+        plt.close(fig)
+
+    def want(segments: Any) -> list[tuple[Any, ...]]:
+        return sorted(tuple(np.round(np.asarray(xy, float), 9).ravel()) for xy in segments)
+
+    cracks = drawn.pop((to_rgba("black"), True))
+    assert sorted(cracks) == want(plan.scenario.cracks.polylines)
+    red = drawn.pop((to_rgba("red"), True))
+    assert sorted(red) == want(s.xy for p in plan.robots for s in p.segments
+                               if s.mode is Mode.SERVICE)
+    for i, path in enumerate(plan.robots):
+        colour = to_rgba(robot_color(i))
+        assert sorted(drawn.pop((colour, True), [])) == want(
+            s.xy for s in path.segments if s.mode is Mode.EXPLORE)
+        assert sorted(drawn.pop((colour, False), [])) == want(
+            s.xy for s in path.segments if s.mode in (Mode.TRANSIT, Mode.WAIT))
+    assert not drawn
 
 
 def test_the_library_keeps_the_callers_backend(crossing: SimulationResult,

@@ -26,6 +26,7 @@ from doublecover.schedule import (
     sample_schedule,
     schedule_safety_distance,
     timed_conflicts,
+    write_schedule_csv,
 )
 from doublecover.trajectory import Mode, Plan, RobotPath, Segment
 
@@ -198,6 +199,23 @@ def test_schedule_csv_columns_and_waits() -> None:
     assert {r["robot"] for r in rows} == {"0", "1"}
     on = [r for r in rows if r["nozzle"] == "on"]
     assert all(r["mode"] == "service" for r in on)
+
+
+@given(robots=crossing_teams(), idle=st.integers(0, 2))
+@settings(max_examples=8, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+def test_schedule_csv_written_robot_by_robot_is_the_whole_text(
+        robots: tuple[RobotPath, ...], idle: int, tmp_path: Path) -> None:
+    # An idle robot (no segments) has no rows, wherever it stands in the team.
+    robots = (*robots[:idle], RobotPath(()), *robots[idle:])
+    plan = _plan(robots)
+    out = tmp_path / "schedule.csv"
+    write_schedule_csv(plan, out)
+    text = out.read_text(encoding="utf-8")
+    assert text == sample_schedule(plan).to_csv()
+    assert text.count("\n") == 1 + len(sample_schedule(plan))
+    write_schedule_csv(_plan((RobotPath(()),)), out)
+    assert out.read_text(encoding="utf-8") == ",".join(SCHEDULE_COLUMNS) + "\n"
 
 
 def test_plan_json_carries_t0_t1_and_old_files_still_load() -> None:

@@ -212,10 +212,13 @@ def load_scenario(path: str | Path, *, n_robots: int | None, workspace: Sequence
 def write_plan_outputs(plan: Any, files: dict[str, Path]) -> None:
     """plan.json, metrics.json, plan.png, plan.geojson and schedule.csv."""
     from doublecover.plotting.plan import save_plan_figure
-    from doublecover.schedule import sample_schedule
+    from doublecover.schedule import write_schedule_csv
 
     _write_text(files["plan.json"], plan.to_json())
-    _write_text(files["schedule.csv"], sample_schedule(plan).to_csv())
+    try:
+        write_schedule_csv(plan, files["schedule.csv"])
+    except OSError as exc:
+        raise UserError(f"cannot write {files['schedule.csv']}: {exc.strerror or exc}") from None
     _write_text(files["metrics.json"], _json_text(plan.metrics))
     _write_text(files["plan.geojson"], _json_text(plan.to_geojson()))
     save_plan_figure(plan, files["plan.png"])

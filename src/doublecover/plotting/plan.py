@@ -3,6 +3,11 @@
 Workspace outline, cracks in thick black, each robot's trajectory in its own
 colour (exploration solid, transit dashed), service segments in red, start
 (star) and end (triangle) markers, depots as open squares.
+
+Paths are drawn as one :class:`~matplotlib.collections.LineCollection` per
+robot and kind of segment, not one line per segment: a plan of a site a
+hundred times the paper's has about 17,000 segments, which took 12 s to draw
+one by one.
 """
 
 from __future__ import annotations
@@ -10,6 +15,8 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from doublecover.plotting.palette import robot_color
 from doublecover.trajectory import Mode, Plan
@@ -37,21 +44,21 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
     x, y = ws.exterior.xy
     artists += ax.plot(x, y, color="0.3", lw=1.0)
     artists += _plot_obstacles(plan, ax)
-    for i, pl in enumerate(plan.scenario.cracks.polylines):
-        artists += ax.plot(pl[:, 0], pl[:, 1], color="black", lw=2.6, solid_capstyle="round",
-                           label="crack" if i == 0 else None, zorder=2)
+    cracks = plan.scenario.cracks.polylines
+    if cracks:
+        artists += ax.plot([], [], color="black", lw=2.6, label="crack")
+        artists.append(_lines(ax, cracks, color="black", lw=2.6, capstyle="round", zorder=2))
     for i, path in enumerate(plan.robots):
         colour = robot_color(i)
         artists += ax.plot([], [], "-", color=colour, lw=1.1, label=f"robot {i + 1}")
-        for seg in path.segments:
-            if seg.mode is Mode.SERVICE:
-                continue
-            style = "-" if seg.mode is Mode.EXPLORE else "--"
-            artists += ax.plot(seg.xy[:, 0], seg.xy[:, 1], style, color=colour,
-                               lw=1.1 if seg.mode is Mode.EXPLORE else 0.9, zorder=3)
-        for seg in path.segments:
-            if seg.mode is Mode.SERVICE:
-                artists += ax.plot(seg.xy[:, 0], seg.xy[:, 1], color="red", lw=1.6, zorder=4)
+        segs = path.segments
+        artists.append(_lines(ax, [s.xy for s in segs if s.mode is Mode.EXPLORE],
+                              color=colour, lw=1.1, zorder=3))
+        artists.append(_lines(ax, [s.xy for s in segs
+                                   if s.mode is not Mode.EXPLORE and s.mode is not Mode.SERVICE],
+                              color=colour, lw=0.9, linestyle="--", zorder=3))
+        artists.append(_lines(ax, [s.xy for s in segs if s.mode is Mode.SERVICE],
+                              color="red", lw=1.6, zorder=4))
         if path.segments:
             xy = path.xy()
             artists += ax.plot(*xy[0], marker="*", ms=15, color=colour, mec="black", zorder=6)
@@ -78,6 +85,21 @@ def plot_plan(plan: Plan, ax: Any = None, *, title: str | None = None,
     if legend:
         ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
     return artists
+
+
+def _lines(ax: Any, polylines: Any, **style: Any) -> Any:
+    """One LineCollection of ``polylines`` ((K, 2) arrays) on ``ax``, with the ends and
+    joins ``ax.plot`` gives a line (matplotlib's defaults: round joins, projecting ends
+    when solid, butt ends when dashed) unless ``capstyle`` is given."""
+    import matplotlib as mpl
+    from matplotlib.collections import LineCollection
+
+    dashed = style.get("linestyle", "-") != "-"
+    style.setdefault("capstyle", mpl.rcParams["lines.dash_capstyle" if dashed
+                                              else "lines.solid_capstyle"])
+    lines = LineCollection([np.asarray(xy, dtype=float) for xy in polylines],
+                           joinstyle="round", **style)
+    return ax.add_collection(lines, autolim=False)
 
 
 def _plot_obstacles(plan: Plan, ax: Any) -> list[Any]:

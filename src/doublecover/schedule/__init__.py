@@ -32,7 +32,8 @@ distance), do not conflict: the depot is assumed to have room for the fleet.
 Without that rule two end points closer than the safety distance could never
 be deconflicted by waiting.
 
-:func:`sample_schedule` samples the trajectories for ``schedule.csv``;
+:func:`sample_schedule` samples the trajectories for ``schedule.csv``
+(:func:`write_schedule_csv` writes it robot by robot);
 :func:`progress_gates` derives, for the simulator, the order in which robots
 must pass the places they share.
 """
@@ -40,7 +41,12 @@ must pass the places they share.
 from doublecover.schedule.deconfliction import DeconflictionReport, deconflict
 from doublecover.schedule.edits import append_park, insert_pullover, insert_wait, split_segment
 from doublecover.schedule.gates import ProgressGates, progress_gates
-from doublecover.schedule.sampling import SCHEDULE_COLUMNS, Schedule, sample_schedule
+from doublecover.schedule.sampling import (
+    SCHEDULE_COLUMNS,
+    Schedule,
+    sample_schedule,
+    write_schedule_csv,
+)
 from doublecover.schedule.timing import (
     Conflict,
     ScheduleSettings,
@@ -54,5 +60,5 @@ __all__ = [
     "SCHEDULE_COLUMNS", "Conflict", "DeconflictionReport", "ProgressGates", "Schedule",
     "ScheduleSettings", "Timeline", "append_park", "deconflict", "insert_pullover",
     "insert_wait", "makespan", "progress_gates", "sample_schedule", "schedule_safety_distance",
-    "split_segment", "timed_conflicts",
+    "split_segment", "timed_conflicts", "write_schedule_csv",
 ]

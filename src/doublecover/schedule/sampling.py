@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -53,12 +54,21 @@ class Schedule:
 
     def to_csv(self) -> str:
         """CSV text with the header :data:`SCHEDULE_COLUMNS`."""
-        lines = [",".join(SCHEDULE_COLUMNS)]
-        for r, t, x, y, h, m, n, v in zip(self.robot, self.t, self.x, self.y, self.heading,
-                                          self.mode, self.nozzle, self.speed, strict=True):
-            lines.append(f"{r},{t:.3f},{x:.6f},{y:.6f},{h:.6f},{m},{'on' if n else 'off'},"
-                         f"{v:.4f}")
-        return "\n".join(lines) + "\n"
+        return _CSV_HEADER + self._csv_rows()
+
+    def _csv_rows(self) -> str:
+        """The rows of :meth:`to_csv`, each ending in a newline."""
+        # One %-format per row over plain Python values: a site a hundred times the
+        # paper's has a million rows, which took 4 s formatted value by value.
+        rows = zip(self.robot.tolist(), self.t.tolist(), self.x.tolist(), self.y.tolist(),
+                   self.heading.tolist(), self.mode.tolist(),
+                   np.where(self.nozzle, "on", "off").tolist(), self.speed.tolist(),
+                   strict=True)
+        return "".join(map(_CSV_ROW.__mod__, rows))
+
+
+_CSV_HEADER = ",".join(SCHEDULE_COLUMNS) + "\n"
+_CSV_ROW = "%d,%.3f,%.6f,%.6f,%.6f,%s,%s,%.4f\n"
 
 
 def _robot_rows(path: RobotPath, robot: RobotParams, dt: float) -> dict[str, np.ndarray]:
@@ -70,8 +80,8 @@ def _robot_rows(path: RobotPath, robot: RobotParams, dt: float) -> dict[str, np.
     k = np.clip(np.searchsorted(np.round(bounds, 9), times, side="right") - 1, 0,
                 len(path.segments) - 1)
     segs = path.segments
-    mode = np.array([segs[i].mode.value for i in k])
-    speed = np.array([segs[i].speed(robot) for i in k])
+    mode = np.array([s.mode.value for s in segs])[k]
+    speed = np.array([s.speed(robot) for s in segs])[k]
     last = times >= end - 1e-9
     speed[last] = 0.0
     nozzle = (mode == Mode.SERVICE.value) & ~last
@@ -115,7 +125,28 @@ def sample_schedule(plan: Plan, *, settings: ScheduleSettings | None = None) -> 
         empty = np.zeros(0)
         return Schedule(empty.astype(int), empty, empty, empty, empty, empty.astype(str),
                         empty.astype(bool), empty)
-    cols = {c: np.concatenate([rows[c] for _, rows in parts])
-            for c in ("t", "x", "y", "heading", "mode", "nozzle", "speed")}
+    cols = {c: np.concatenate([rows[c] for _, rows in parts]) for c in _COLUMNS}
     rid = np.concatenate([np.full(len(rows["t"]), i) for i, rows in parts])
     return Schedule(rid, **cols)
+
+
+_COLUMNS = ("t", "x", "y", "heading", "mode", "nozzle", "speed")
+
+
+def write_schedule_csv(plan: Plan, path: str | Path, *,
+                       settings: ScheduleSettings | None = None) -> None:
+    """Write ``sample_schedule(plan, settings=settings).to_csv()`` to ``path``, one
+    robot's rows at a time.
+
+    The text is the same; memory holds one robot's samples, not the team's (a
+    site a thousand times the paper's has about ten million rows).
+    """
+    s = settings or ScheduleSettings()
+    robot = plan.scenario.robot
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(_CSV_HEADER)
+        for i, p in enumerate(plan.robots):
+            if p.segments:
+                rows = _robot_rows(p, robot, s.dt)
+                f.write(Schedule(np.full(len(rows["t"]), i), **{c: rows[c] for c in _COLUMNS})
+                        ._csv_rows())
