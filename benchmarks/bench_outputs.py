@@ -49,12 +49,20 @@ def child(writer: str, plan_path: Path, out_dir: Path) -> None:
     Path("/proc/self/clear_refs").write_text("5")  # peak RSS := current RSS
     base = _vm("VmRSS")
     t0 = time.perf_counter()
+    # Each as that checkout's write_plan_outputs does it (before 2026-12-22: every
+    # file's whole text in memory first).
     if writer == "plan.json":
-        out.write_text(plan.to_json(), encoding="utf-8")
+        if hasattr(plan, "write_json"):
+            plan.write_json(out)
+        else:
+            out.write_text(plan.to_json(), encoding="utf-8")
     elif writer == "metrics.json":
         out.write_text(cli._json_text(plan.metrics), encoding="utf-8")
     elif writer == "plan.geojson":
-        out.write_text(cli._json_text(plan.to_geojson()), encoding="utf-8")
+        if hasattr(plan, "write_geojson"):
+            plan.write_geojson(out)
+        else:
+            out.write_text(cli._json_text(plan.to_geojson()), encoding="utf-8")
     elif writer == "plan.png":
         from doublecover.plotting.plan import save_plan_figure
 
@@ -64,7 +72,7 @@ def child(writer: str, plan_path: Path, out_dir: Path) -> None:
 
         if hasattr(schedule, "write_schedule_csv"):
             schedule.write_schedule_csv(plan, out)
-        else:  # the command line before 2026-12-22: the whole text in memory
+        else:
             out.write_text(schedule.sample_schedule(plan).to_csv(), encoding="utf-8")
     seconds = time.perf_counter() - t0
     print(json.dumps({"writer": writer, "s": seconds, "rss_above_load": _vm("VmHWM") - base,

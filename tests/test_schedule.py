@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,7 @@ from doublecover.schedule import (
     timed_conflicts,
     write_schedule_csv,
 )
-from doublecover.trajectory import Mode, Plan, RobotPath, Segment
+from doublecover.trajectory import Mode, Plan, RobotPath, Segment, json_text
 
 ROBOT = RobotParams()
 D = schedule_safety_distance(ROBOT)
@@ -216,6 +217,26 @@ def test_schedule_csv_written_robot_by_robot_is_the_whole_text(
     assert text.count("\n") == 1 + len(sample_schedule(plan))
     write_schedule_csv(_plan((RobotPath(()),)), out)
     assert out.read_text(encoding="utf-8") == ",".join(SCHEDULE_COLUMNS) + "\n"
+
+
+@given(robots=crossing_teams(), idle=st.integers(0, 2))
+@settings(max_examples=8, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+def test_plan_files_written_piece_by_piece_are_the_whole_texts(
+        robots: tuple[RobotPath, ...], idle: int, tmp_path: Path) -> None:
+    robots = (*robots[:idle], RobotPath(()), *robots[idle:])
+    # Info that looks like the streamed key and like its placeholder.
+    info = {"robots": [1, {"a": "x\ny"}], "odd": "\x00robots\x000", "features": None}
+    plan = replace(_plan(robots), info=info)
+    plan.write_json(tmp_path / "plan.json")
+    assert (tmp_path / "plan.json").read_text(encoding="utf-8") == plan.to_json()
+    plan.write_geojson(tmp_path / "plan.geojson")
+    assert (tmp_path / "plan.geojson").read_text(encoding="utf-8") == json_text(plan.to_geojson())
+    empty = _plan((RobotPath(()),))
+    empty.write_geojson(tmp_path / "empty.geojson")
+    assert (tmp_path / "empty.geojson").read_text(encoding="utf-8") == json_text(
+        empty.to_geojson())
+    assert json.loads((tmp_path / "empty.geojson").read_text())["features"] == []
 
 
 def test_plan_json_carries_t0_t1_and_old_files_still_load() -> None:

@@ -113,7 +113,9 @@ def _write_text(path: Path, text: str) -> None:
 
 
 def _json_text(data: Any) -> str:
-    return json.dumps(data, indent=1, sort_keys=True) + "\n"
+    from doublecover.trajectory import json_text
+
+    return json_text(data)
 
 
 GEOJSON_TYPES = {"FeatureCollection", "Feature", "LineString", "MultiLineString",
@@ -214,13 +216,16 @@ def write_plan_outputs(plan: Any, files: dict[str, Path]) -> None:
     from doublecover.plotting.plan import save_plan_figure
     from doublecover.schedule import write_schedule_csv
 
-    _write_text(files["plan.json"], plan.to_json())
-    try:
-        write_schedule_csv(plan, files["schedule.csv"])
-    except OSError as exc:
-        raise UserError(f"cannot write {files['schedule.csv']}: {exc.strerror or exc}") from None
+    # The big files are written piece by piece (a 1,000x site: 234 MB of plan.json,
+    # 676 MB of schedule.csv), so an unwritable path fails like _write_text.
+    for name, write in (("plan.json", plan.write_json),
+                        ("schedule.csv", lambda path: write_schedule_csv(plan, path)),
+                        ("plan.geojson", plan.write_geojson)):
+        try:
+            write(files[name])
+        except OSError as exc:
+            raise UserError(f"cannot write {files[name]}: {exc.strerror or exc}") from None
     _write_text(files["metrics.json"], _json_text(plan.metrics))
-    _write_text(files["plan.geojson"], _json_text(plan.to_geojson()))
     save_plan_figure(plan, files["plan.png"])
 
 

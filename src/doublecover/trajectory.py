@@ -16,7 +16,7 @@ import enum
 import functools
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -223,7 +223,10 @@ class Plan:
         return replace(self, metrics=dict(metrics))
 
     def to_dict(self) -> dict[str, Any]:
-        robot = self.scenario.robot
+        return {**self._head(), "robots": list(self._robot_dicts())}
+
+    def _head(self) -> dict[str, Any]:
+        """:meth:`to_dict` without its ``robots``."""
         return {
             "format": PLAN_FORMAT,
             "planner": self.planner,
@@ -231,21 +234,31 @@ class Plan:
             "scenario": self.scenario.to_dict(),
             "connection_length_m": self.connection_length,
             "info": self.info,
-            "robots": [
-                {
-                    "robot": i,
-                    "path_length_m": p.length,
-                    "time_s": p.duration(robot),
-                    "segments": [s.to_dict(robot, t0)
-                                 for s, t0 in zip(p.segments, p.timestamps(robot), strict=False)],
-                }
-                for i, p in enumerate(self.robots)
-            ],
         }
+
+    def _robot_dicts(self) -> Iterator[dict[str, Any]]:
+        robot = self.scenario.robot
+        for i, p in enumerate(self.robots):
+            yield {
+                "robot": i,
+                "path_length_m": p.length,
+                "time_s": p.duration(robot),
+                "segments": [s.to_dict(robot, t0)
+                             for s, t0 in zip(p.segments, p.timestamps(robot), strict=False)],
+            }
 
     def to_json(self) -> str:
         """Deterministic JSON text (no timings: same seed, same bytes)."""
-        return json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n"
+        return json_text(self.to_dict())
+
+    def write_json(self, path: str | Path) -> None:
+        """Write :meth:`to_json` to ``path``, encoding one robot at a time.
+
+        The same bytes; memory holds one robot's dictionaries, not the team's
+        (a site a thousand times the paper's: 234 MB of text, which took
+        1.5 GiB to build in one piece).
+        """
+        write_json_text(path, self._head(), "robots", self._robot_dicts())
 
     def to_geojson(self) -> dict[str, Any]:
         """A GeoJSON FeatureCollection, one LineString feature per robot segment.
@@ -254,20 +267,28 @@ class Plan:
         path), ``mode``, ``speed`` [m/s], ``edge`` (G_sim edge id or null)
         and ``length_m``.  Coordinates are the planner's metres (no CRS).
         """
-        robot = self.scenario.robot
-        feats = [
-            {
-                "type": "Feature",
-                "geometry": {"type": "LineString", "coordinates": np.round(seg.xy, 9).tolist()},
-                "properties": {"robot": i, "order": k, "mode": seg.mode.value,
-                               "speed": seg.speed(robot), "edge": seg.edge,
-                               "length_m": seg.length},
-            }
-            for i, path in enumerate(self.robots)
-            for k, seg in enumerate(path.segments)
-        ]
-        return {"type": "FeatureCollection", "features": feats,
+        return {**self._geojson_head(), "features": list(self._features())}
+
+    def write_geojson(self, path: str | Path) -> None:
+        """Write ``json_text(self.to_geojson())`` to ``path``, one feature at a time."""
+        write_json_text(path, self._geojson_head(), "features", self._features())
+
+    def _geojson_head(self) -> dict[str, Any]:
+        return {"type": "FeatureCollection",
                 "properties": {"planner": self.planner, "units": "m"}}
+
+    def _features(self) -> Iterator[dict[str, Any]]:
+        robot = self.scenario.robot
+        for i, path in enumerate(self.robots):
+            for k, seg in enumerate(path.segments):
+                yield {
+                    "type": "Feature",
+                    "geometry": {"type": "LineString",
+                                 "coordinates": np.round(seg.xy, 9).tolist()},
+                    "properties": {"robot": i, "order": k, "mode": seg.mode.value,
+                                   "speed": seg.speed(robot), "edge": seg.edge,
+                                   "length_m": seg.length},
+                }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Plan:
@@ -291,6 +312,47 @@ class Plan:
     @classmethod
     def from_file(cls, path: str | Path) -> Plan:
         return cls.from_dict(read_plan_json(path))
+
+
+def json_text(data: Any) -> str:
+    """The JSON text of every file doublecover writes: sorted keys, indent 1, a final newline."""
+    return json.dumps(data, indent=1, sort_keys=True) + "\n"
+
+
+def write_json_text(path: str | Path, head: Mapping[str, Any], key: str,
+                    items: Iterable[Any]) -> None:
+    """Write ``json_text({**head, key: list(items)})`` to ``path``, one item at a time.
+
+    An item is encoded on its own and indented two levels deeper, which is what
+    :func:`json.dumps` does inside the list (JSON text has no raw newline
+    inside a string, so every newline is a line break).
+
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     f = os.path.join(d, "x.json")
+    ...     write_json_text(f, {"b": 1, "z": [2]}, "a", iter([{"k": [1, 2]}, 3]))
+    ...     open(f).read() == json_text({"b": 1, "z": [2], "a": [{"k": [1, 2]}, 3]})
+    True
+    """
+    if key in head:
+        raise ValueError(f"{key!r} is both in head and streamed")
+    n = 0
+    while True:  # a placeholder that no string of head contains
+        marker = json.dumps(f"\x00{key}\x00{n}")
+        parts = json_text({**head, key: json.loads(marker)}).split(marker)
+        if len(parts) == 2:
+            break
+        n += 1
+    before, after = parts
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(before)
+        sep = "[\n  "
+        for item in items:
+            f.write(sep)
+            f.write(json.dumps(item, indent=1, sort_keys=True).replace("\n", "\n  "))
+            sep = ",\n  "
+        f.write("[]" if sep == "[\n  " else "\n ]")
+        f.write(after)
 
 
 def team_objective(robots: Sequence[RobotPath], robot: RobotParams, alpha: float) -> float:

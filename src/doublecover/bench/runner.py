@@ -312,7 +312,7 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
         path = spec.plan_path()
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(result.to_json(), encoding="utf-8")
+            result.write_json(path)
     except Exception as exc:  # noqa: BLE001 - one failed run must not end a sweep
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
