@@ -73,6 +73,20 @@ def test_outputs_are_not_overwritten_without_force(small_map: Path, tmp_path: Pa
     assert code == 0 and (out / "plan.json").read_bytes() != before
 
 
+@pytest.mark.parametrize("name", ["plan.json", "schedule.csv", "plan.geojson", "metrics.json"])
+def test_an_unwritable_output_file_is_a_one_line_error(small_map: Path, tmp_path: Path,
+                                                       name: str, capsys) -> None:
+    # The big files are written piece by piece; a path that cannot be opened fails
+    # as plainly as the ones written whole.
+    out = tmp_path / "out"
+    (out / name).mkdir(parents=True)
+    code, _, err = run(["plan", str(small_map), "--planner", "g-mscc", "--out", str(out),
+                        "--force"], capsys)
+    assert code != 0
+    assert err.strip().splitlines() == [f"doublecover: error: cannot write {out / name}: "
+                                        "Is a directory"]
+
+
 def test_show_and_generate(small_map: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     assert run(["plan", str(small_map), "--planner", "g-mscc", "--out", str(out)], capsys)[0] == 0
