@@ -480,6 +480,26 @@ def test_timeline_knots_equal_the_segment_by_segment_sums(parts, seed):
     assert np.array_equal(line.xy, np.vstack([s.xy for s in segs]))
 
 
+@given(starts=st.lists(st.tuples(st.integers(0, 6), st.integers(0, 6)), min_size=1, max_size=12),
+       ends=st.lists(st.tuples(st.integers(0, 6), st.integers(0, 6)), min_size=1, max_size=12),
+       d=st.sampled_from([0.3, 0.5, 0.7071067811865476, 1.0, 1.5]))
+@settings(max_examples=60, deadline=None)
+def test_depot_points_are_the_pairwise_statement(starts, ends, d) -> None:
+    from doublecover.schedule.timing import depot_points
+
+    # Points on a 0.5 m grid: many pairs exactly d apart (not shared: closer than d).
+    n = min(len(starts), len(ends))
+    robots = tuple(RobotPath((Segment(Mode.EXPLORE, [np.multiply(a, 0.5), np.multiply(b, 0.5)]),))
+                   for a, b in zip(starts[:n], ends[:n], strict=True))
+    robots += (RobotPath(()),)  # an idle robot has neither
+    want = []
+    for pts in ([p.segments[0].xy[0] for p in robots if p.segments],
+                [p.segments[-1].xy[-1] for p in robots if p.segments]):
+        want += [q for i, q in enumerate(pts)
+                 if any(j != i and np.hypot(*(q - o)) < d for j, o in enumerate(pts))]
+    assert np.array_equal(depot_points(robots, d), np.array(want).reshape(-1, 2))
+
+
 def _every_sample_conflicts(robots, robot, distance, dt=0.1):
     """Close approaches from every pair's distance at every sample (no window filter)."""
     from doublecover.schedule.timing import Conflict, Exempt, _grid, _runs, depot_points, timelines

@@ -231,12 +231,26 @@ def makespan(robots: tuple[RobotPath, ...], robot: RobotParams) -> float:
 
 
 def depot_points(robots: tuple[RobotPath, ...], d: float) -> np.ndarray:
-    """Shared start points and shared end points (two or more closer than ``d``), (M, 2)."""
+    """Shared start points and shared end points (two or more closer than ``d``), (M, 2).
+
+    The starts that have another start closer than ``d``, in robot order, then the
+    ends likewise.  Candidate pairs come from a k-d tree (200 robots: 80,000
+    distances in Python before), each confirmed by the exact ``hypot < d``.
+    """
+    from scipy.spatial import cKDTree
+
     out = []
     for pts in ([p.segments[0].xy[0] for p in robots if p.segments],
                 [p.segments[-1].xy[-1] for p in robots if p.segments]):
-        out += [s for i, s in enumerate(pts)
-                if any(j != i and np.hypot(*(s - o)) < d for j, o in enumerate(pts))]
+        if len(pts) < 2:
+            continue
+        xy = np.asarray(pts, dtype=float)
+        pairs = cKDTree(xy).query_pairs(d * (1.0 + 1e-9) + 1e-12, output_type="ndarray")
+        gap = xy[pairs[:, 0]] - xy[pairs[:, 1]]
+        pairs = pairs[np.hypot(gap[:, 0], gap[:, 1]) < d]
+        shared = np.zeros(len(xy), dtype=bool)
+        shared[pairs.ravel()] = True
+        out += [pts[i] for i in np.flatnonzero(shared)]
     return np.array(out).reshape(-1, 2)
 
 
