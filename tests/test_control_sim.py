@@ -99,10 +99,12 @@ def test_crossing_with_other_safety_distances(d_safe: float) -> None:
 
 
 def test_failed_solves_show_up_in_the_result() -> None:
-    # One working-set change per QP is too few: the active-set solver gives up.
-    with pytest.warns(SimulationWarning, match="MPC solve"):
+    # One working-set change per QP is too few: the active-set solver gives up (and
+    # the robot, slowed down, does not finish in 8 s: also warned, and expected).
+    with pytest.warns(SimulationWarning) as warned:
         res = simulate_plan(example_plan("straight"), max_time=8.0,
                             settings=MPCSettings(max_qp_iterations=1))
+    assert any("MPC solve" in str(w.message) for w in warned)
     assert res.failures and not res.success
     m = res.metrics()
     assert m["failed_solves"] == len(res.failures) > 0
