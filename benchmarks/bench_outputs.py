@@ -1,12 +1,14 @@
 """What `doublecover plan` costs besides planning: the five output files, on large sites.
 
     python benchmarks/bench_outputs.py [--map gen:uniform:100:0:10] [--robots 10]
-        [--src DIR ...] [--work DIR] [--report benchmarks/results/outputs-<date>.md]
+        [--planners hcmr lawnmower] [--src DIR ...] [--work DIR]
+        [--report benchmarks/results/outputs-<date>.md]
 
 Plans ``--map`` (a ``bench scaling`` map reference; default the 100x mosaic
-of issue 10) once with the command line, ``doublecover plan SCENARIO.json
---robots N`` (regions, deconfliction and all, as a user runs it), and reports
-its wall time, its ``planned in`` figure and its peak RSS.  Then, for every
+of issue 10) once per planner with the command line, ``doublecover plan
+SCENARIO.json --robots N --planner P`` (regions, deconfliction and all, as a
+user runs it), and reports its wall time, its ``planned in`` figure and its
+peak RSS.  Then, for every
 ``--src`` (a ``src`` folder of a checkout, e.g. a ``git worktree`` of an
 earlier commit; default this checkout's), it writes each output file of that
 plan the way that checkout's command line does, in a child process of its
@@ -86,19 +88,19 @@ def _run_child(src: Path, writer: str, plan_path: Path, out_dir: Path) -> dict:
     return json.loads(got.stdout.strip().splitlines()[-1])
 
 
-def plan_once(map_ref: str, robots: int, work: Path) -> dict:
+def plan_once(map_ref: str, robots: int, planner: str, work: Path) -> dict:
     """Plan ``map_ref`` with the command line; its wall time, planning time and peak RSS."""
     from doublecover.bench.runner import load_map
 
     scenario, _ = load_map(map_ref)
     sc_path = work / "scenario.json"
     sc_path.write_text(json.dumps(scenario.to_dict()))
-    out = work / "plan"
+    out = work / f"plan-{planner}"
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.perf_counter()
     got = subprocess.run([sys.executable, "-m", "doublecover", "plan", str(sc_path),
-                          "--robots", str(robots), "--out", str(out), "--force"],
-                         capture_output=True, text=True, check=True)
+                          "--robots", str(robots), "--planner", planner, "--out", str(out),
+                          "--force"], capture_output=True, text=True, check=True)
     wall = time.perf_counter() - t0
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     metrics = json.loads((out / "metrics.json").read_text())
@@ -113,6 +115,7 @@ def main() -> None:
     ap.add_argument("--child", nargs=3, metavar=("WRITER", "PLAN", "OUT"), help=argparse.SUPPRESS)
     ap.add_argument("--map", default="gen:uniform:100:0:10")
     ap.add_argument("--robots", type=int, default=10)
+    ap.add_argument("--planners", nargs="+", default=["hcmr", "lawnmower"])
     ap.add_argument("--src", type=Path, nargs="+", default=[ROOT / "src"])
     ap.add_argument("--work", type=Path, default=Path("/tmp/bench_outputs"))
     ap.add_argument("--report", type=Path, default=None)
@@ -125,28 +128,34 @@ def main() -> None:
     from doublecover.bench.suites import machine_line
 
     args.work.mkdir(parents=True, exist_ok=True)
-    run = plan_once(args.map, args.robots, args.work)
-    rss = "-" if run["peak_rss"] is None else f"{run['peak_rss'] / 2**20:.0f} MiB"
     lines = [f"# Output files of `doublecover plan`, {args.map}, N = {args.robots}", "",
              machine_line(), "",
-             f"`python benchmarks/bench_outputs.py --map {args.map} --robots {args.robots}`.",
-             "", f"The command line (this checkout): {run['wall_s']:.1f} s wall, "
-             f"planned in {run['planning_time_s']:.1f} s, peak RSS {rss}.", "",
-             "| src | file | seconds | peak RSS above the loaded plan | size |",
-             "|---|---|---:|---:|---:|"]
+             f"`python benchmarks/bench_outputs.py --map {args.map} --robots {args.robots} "
+             f"--planners {' '.join(args.planners)}`.", ""]
+    rows = ["| planner | src | file | seconds | peak RSS above the loaded plan | size |",
+            "|---|---|---|---:|---:|---:|"]
     print("\n".join(lines), flush=True)
-    for k, src in enumerate(args.src):
-        total = 0.0
-        for writer in WRITERS:
-            out = args.work / f"out-{k}"
-            out.mkdir(exist_ok=True)
-            r = _run_child(src.resolve(), writer, run["plan"], out)
-            total += r["s"]
-            lines.append(f"| {src} | {writer} | {r['s']:.2f} | "
-                         f"{r['rss_above_load'] / 2**20:.0f} MiB | {r['bytes'] / 1e6:.1f} MB |")
-            print(lines[-1], flush=True)
-        lines.append(f"| {src} | all five | {total:.2f} | | |")
+    for planner in args.planners:
+        run = plan_once(args.map, args.robots, planner, args.work)
+        rss = "-" if run["peak_rss"] is None else f"{run['peak_rss'] / 2**20:.0f} MiB"
+        lines.append(f"The command line with `--planner {planner}` (this checkout): "
+                     f"{run['wall_s']:.1f} s wall, planned in {run['planning_time_s']:.1f} s, "
+                     f"peak RSS {rss}.")
         print(lines[-1], flush=True)
+        for k, src in enumerate(args.src):
+            total = 0.0
+            for writer in WRITERS:
+                out = args.work / f"out-{planner}-{k}"
+                out.mkdir(exist_ok=True)
+                r = _run_child(src.resolve(), writer, run["plan"], out)
+                total += r["s"]
+                rows.append(f"| {planner} | {src} | {writer} | {r['s']:.2f} | "
+                            f"{r['rss_above_load'] / 2**20:.0f} MiB | "
+                            f"{r['bytes'] / 1e6:.1f} MB |")
+                print(rows[-1], flush=True)
+            rows.append(f"| {planner} | {src} | all five | {total:.2f} | | |")
+            print(rows[-1], flush=True)
+    lines += ["", *rows]
     if args.report is not None:
         args.report.write_text("\n".join(lines) + "\n")
         print(f"wrote {args.report}")

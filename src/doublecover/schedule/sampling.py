@@ -13,6 +13,9 @@ from doublecover.trajectory import Mode, Plan, RobotPath
 
 #: Columns of ``schedule.csv``.
 SCHEDULE_COLUMNS = ("robot", "t", "x", "y", "heading", "mode", "nozzle", "speed")
+_COLUMNS = SCHEDULE_COLUMNS[1:]  # one robot's sampled columns
+_CSV_HEADER = ",".join(SCHEDULE_COLUMNS) + "\n"
+_CSV_ROW = "%d,%.3f,%.6f,%.6f,%.6f,%s,%s,%.4f\n"
 
 
 @dataclass(frozen=True)
@@ -66,9 +69,6 @@ class Schedule:
                    strict=True)
         return "".join(map(_CSV_ROW.__mod__, rows))
 
-
-_CSV_HEADER = ",".join(SCHEDULE_COLUMNS) + "\n"
-_CSV_ROW = "%d,%.3f,%.6f,%.6f,%.6f,%s,%s,%.4f\n"
 
 
 def _robot_rows(path: RobotPath, robot: RobotParams, dt: float) -> dict[str, np.ndarray]:
@@ -129,8 +129,6 @@ def sample_schedule(plan: Plan, *, settings: ScheduleSettings | None = None) -> 
     rid = np.concatenate([np.full(len(rows["t"]), i) for i, rows in parts])
     return Schedule(rid, **cols)
 
-
-_COLUMNS = ("t", "x", "y", "heading", "mode", "nozzle", "speed")
 
 
 def write_schedule_csv(plan: Plan, path: str | Path, *,
