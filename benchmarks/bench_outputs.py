@@ -96,23 +96,31 @@ def plan_once(map_ref: str, robots: int, planner: str, work: Path) -> dict:
     sc_path = work / "scenario.json"
     sc_path.write_text(json.dumps(scenario.to_dict()))
     out = work / f"plan-{planner}"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    t0 = time.perf_counter()
-    got = subprocess.run([sys.executable, "-m", "doublecover", "plan", str(sc_path),
-                          "--robots", str(robots), "--planner", planner, "--out", str(out),
-                          "--force"], capture_output=True, text=True, check=True)
-    wall = time.perf_counter() - t0
-    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    # Through a fresh measuring process: RUSAGE_CHILDREN is the largest child so far.
+    got = subprocess.run([sys.executable, __file__, "--measure", sys.executable, "-m",
+                          "doublecover", "plan", str(sc_path), "--robots", str(robots),
+                          "--planner", planner, "--out", str(out), "--force"],
+                         capture_output=True, text=True, check=True)
+    measured = json.loads(got.stdout.strip().splitlines()[-1])
     metrics = json.loads((out / "metrics.json").read_text())
-    return {"wall_s": wall, "planning_time_s": metrics["planning_time_s"],
-            "peak_rss": rss * 1024 if rss > before else None, "summary": got.stdout.strip(),
-            "plan": out / "plan.json"}
+    return {"wall_s": measured["wall_s"], "planning_time_s": metrics["planning_time_s"],
+            "peak_rss": measured["peak_rss"], "plan": out / "plan.json"}
+
+
+def measure(argv: list[str]) -> None:
+    """Run ``argv``; print its wall time and the peak RSS of its largest process."""
+    t0 = time.perf_counter()
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+    print(json.dumps({"wall_s": wall, "peak_rss": peak}))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--child", nargs=3, metavar=("WRITER", "PLAN", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--measure", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     ap.add_argument("--map", default="gen:uniform:100:0:10")
     ap.add_argument("--robots", type=int, default=10)
     ap.add_argument("--planners", nargs="+", default=["hcmr", "lawnmower"])
@@ -120,6 +128,9 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("/tmp/bench_outputs"))
     ap.add_argument("--report", type=Path, default=None)
     args = ap.parse_args()
+    if args.measure:
+        measure(args.measure)
+        return
     if args.child:
         writer, plan_path, out = args.child
         child(writer, Path(plan_path), Path(out))
@@ -137,7 +148,7 @@ def main() -> None:
     print("\n".join(lines), flush=True)
     for planner in args.planners:
         run = plan_once(args.map, args.robots, planner, args.work)
-        rss = "-" if run["peak_rss"] is None else f"{run['peak_rss'] / 2**20:.0f} MiB"
+        rss = f"{run['peak_rss'] / 2**20:.0f} MiB"
         lines.append(f"The command line with `--planner {planner}` (this checkout): "
                      f"{run['wall_s']:.1f} s wall, planned in {run['planning_time_s']:.1f} s, "
                      f"peak RSS {rss}.")
