@@ -9,6 +9,8 @@ draws pixels rather than the metric networks of ``strategies.py``.
 
 from __future__ import annotations
 
+from unittest import mock
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -17,6 +19,7 @@ from scipy import ndimage
 from skan.csr import skeleton_to_csgraph
 from skimage.morphology import skeletonize
 
+from doublecover.cracks import tiles
 from doublecover.cracks.pixels import components, label_runs, skeleton_graph
 from doublecover.cracks.raster import raster_to_network
 from doublecover.cracks.rasterize import draw_crack_mask
@@ -88,10 +91,14 @@ def test_pixel_graph_matches_skan(mask: np.ndarray) -> None:
     assert np.array_equal(got.data, ref.data)
 
 
+@pytest.mark.parametrize("threaded_pixels", [0, 10**12], ids=["threads", "serial"])
 @settings(max_examples=100, deadline=None)
 @given(mask=random_masks(64))
-def test_thinning_by_component_is_whole_image_thinning(mask: np.ndarray) -> None:
-    got = skeleton_pixels(mask)
+def test_thinning_by_component_is_whole_image_thinning(mask: np.ndarray,
+                                                       threaded_pixels: int) -> None:
+    # THREADED_PIXELS = 0: the components are thinned on a thread pool (>= 2 cores).
+    with mock.patch.object(tiles, "THREADED_PIXELS", threaded_pixels):
+        got = skeleton_pixels(mask)
     assert np.array_equal(got, np.flatnonzero(skeletonize(mask)))
 
 

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString
 
 from doublecover.cracks.graph import SAFETY, branch_curvature, build_crack_graph
-from doublecover.cracks.simplify import min_node_cover, shortcut_is_valid
+from doublecover.cracks.simplify import min_node_cover, min_node_covers, shortcut_is_valid
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import CrackNetwork
 from strategies import crack_networks, small_polylines, smooth_polylines
@@ -57,6 +57,17 @@ def test_min_node_cover_is_optimal(xy: np.ndarray, tol: float) -> None:
 def test_min_node_cover_hausdorff(xy: np.ndarray, tol: float) -> None:
     idx = min_node_cover(xy, tol)
     _hausdorff_ok(xy, idx, tol)
+
+
+@settings(max_examples=30, deadline=None)
+@given(lines=st.lists(smooth_polylines(), min_size=1, max_size=6), tol=st.floats(0.01, 0.2))
+def test_the_threaded_covers_are_each_polyline_s_own(lines: list[np.ndarray], tol: float) -> None:
+    # threaded_vertices=0: on a thread pool whatever the size (the machine has >= 2 cores
+    # in CI; on one core this is the serial path, equal by construction).
+    got = min_node_covers(lines, tol, threaded_vertices=0)
+    assert len(got) == len(lines)
+    for xy, idx in zip(lines, got, strict=True):
+        assert np.array_equal(idx, min_node_cover(xy, tol))
 
 
 def test_min_node_cover_straight_and_closed() -> None:

@@ -15,6 +15,8 @@ from shapely.geometry import LineString, Point, Polygon, box
 
 import doublecover.decomposition as dec
 from doublecover.decomposition import Decomposition, cell_sweep, decompose, sweep_length
+from doublecover.decomposition.lanes import slice_of
+from doublecover.decomposition.sweeps import cell_hops
 from doublecover.errors import InvalidScenarioError
 
 R = 0.236
@@ -368,6 +370,52 @@ def test_sweep_hops_stay_inside_a_nonconvex_cell() -> None:
         for reverse, start_top in itertools.product([False, True], repeat=2):
             path = cell_sweep(cell, reverse=reverse, start_top=start_top)
             assert cell.polygon.buffer(1e-7).covers(LineString(path))
+
+
+def _hop_as_stated(cell: dec.Cell, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The hop from p to q, one at a time: straight if the cell covers it, else through a
+    point just before and after each vertex abscissa passed, clamped to the slice there."""
+    straight = np.vstack([p, q])
+    if cell.polygon.covers(LineString(straight) if not np.array_equal(p, q) else Point(p)):
+        return straight
+    lo_x, hi_x = sorted((float(p[0]), float(q[0])))
+    xs = np.unique(np.asarray(cell.polygon.exterior.coords)[:, 0])
+    xs = xs[(xs >= lo_x) & (xs <= hi_x)]
+    step = 1e-9 * max(1.0, abs(hi_x))
+    right = p[0] < q[0]
+    out = [p]
+    for x in xs if right else xs[::-1]:
+        for xx in ((x - step, x + step) if right else (x + step, x - step)):
+            if not lo_x < xx < hi_x:
+                continue
+            sl = slice_of(cell.polygon, float(xx))
+            if sl is not None:
+                y = p[1] + (xx - p[0]) / (q[0] - p[0]) * (q[1] - p[1])
+                out.append(np.array([xx, min(max(y, sl[0]), sl[1])]))
+    return np.vstack([*out, q])
+
+
+@settings(max_examples=60, deadline=None)
+@given(dip=st.floats(0.05, 1.9), ends=st.lists(
+    st.tuples(st.floats(0.0, 2.0), st.floats(0.0, 1.0), st.floats(0.0, 2.0), st.floats(0.0, 1.0),
+              st.booleans()), min_size=1, max_size=12))
+def test_batched_hops_are_the_hops_one_at_a_time(dip: float, ends: list) -> None:
+    # A cell with a dip in its top and a vertical edge; hops between random points of it
+    # (many cross the dip and bend, some have zero length): each batched hop is the hop
+    # computed on its own, as first stated.
+    poly = Polygon([(0, 0), (2, 0), (2, 2), (1, dip), (0.5, dip), (0.5, 1.5), (0, 2)])
+
+    def point(x: float, f: float) -> np.ndarray:
+        lo, hi = slice_of(poly, x) or (0.0, 0.0)
+        return np.array([x, lo + f * (hi - lo)])
+
+    pairs = [(point(x0, f0), point(x0, f0) if same else point(x1, f1))
+             for x0, f0, x1, f1, same in ends]
+    got = cell_hops(dec.Cell(0, poly, 0, 1, ()), pairs)
+    fresh = dec.Cell(0, poly, 0, 1, ())
+    for (p, q), hop in zip(pairs, got, strict=True):
+        np.testing.assert_array_equal(hop, _hop_as_stated(fresh, p, q))
+        np.testing.assert_array_equal(dec.cell_hop(dec.Cell(0, poly, 0, 1, ()), p, q), hop)
 
 
 @pytest.mark.parametrize("module", ["", ".regions", ".cells", ".lanes", ".sweeps", ".types"])

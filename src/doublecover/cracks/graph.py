@@ -54,7 +54,7 @@ import shapely
 from shapely.geometry import LineString, MultiLineString, Polygon
 from shapely.strtree import STRtree
 
-from doublecover.cracks.simplify import min_node_cover
+from doublecover.cracks.simplify import min_node_cover, min_node_covers
 from doublecover.errors import InvalidScenarioError
 from doublecover.scenario import CrackNetwork
 
@@ -211,8 +211,9 @@ def build_crack_graph(cracks: CrackNetwork, *, a: float, kappa_max: float,
     nodes: list[np.ndarray] = [np.array(k) for k in vm_keys]
     edges: list[CrackEdge] = []
     inside = _inside_test(workspace, branches, tol)
+    covers = min_node_covers(branches, tol)
     for bi, b in enumerate(branches):
-        idx = min_node_cover(b, tol)
+        idx = covers[bi]
         test = inside[bi]
         if test is not None and not np.all(test(b[idx[:-1]], b[idx[1:]])):
             # Only then: the W-aware simplification (exact, a little slower).

@@ -41,6 +41,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from doublecover.cracks.pixels import Components, components
+from doublecover.threads import map_largest_first
 
 __all__ = ["TILE", "TILE_FROM_PIXELS", "TILE_MARGIN", "disjoint_boxes", "skeleton_pixels",
            "tile_grid"]
@@ -51,6 +52,8 @@ TILE = 2048
 TILE_MARGIN = 64
 #: Masks with more pixels are thinned tile by tile.
 TILE_FROM_PIXELS = 40_000_000
+#: Components' boxes of at least this many pixels in all are thinned on all cores.
+THREADED_PIXELS = 1_000_000
 
 
 def tile_grid(shape: tuple[int, int], tile: int) -> Iterator[tuple[int, int, int, int]]:
@@ -119,9 +122,14 @@ def _by_component(mask: np.ndarray, skeletonized: bool, comps: Components | None
     width = mask.shape[1]
     if comps is None:
         comps = components(mask)
+    crops = list(comps.crops())
+    # scikit-image thins without the GIL: the crops on all cores.
+    sizes = [c[2].size for c in crops]
+    skeletons = map_largest_first(lambda c: skeletonize(c[2]), crops, sizes,
+                                  threaded=sum(sizes) >= THREADED_PIXELS)
     parts: list[np.ndarray] = [np.zeros(0, dtype=np.int64)]
-    for r0, c0, crop in comps.crops():
-        rr, cc = np.nonzero(skeletonize(crop))
+    for (r0, c0, _), skeleton in zip(crops, skeletons, strict=True):
+        rr, cc = np.nonzero(skeleton)
         parts.append((rr + r0).astype(np.int64) * width + (cc + c0))
     return np.sort(np.concatenate(parts))
 

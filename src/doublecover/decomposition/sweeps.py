@@ -6,15 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Point
 
-from doublecover.decomposition.lanes import slice_of
 from doublecover.decomposition.types import Cell
 from doublecover.geometry import polyline_length
 
 
-def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
-    """Intermediate points of a hop from ``p`` to ``q`` that keep it inside the cell.
+def _abscissae(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[float]:
+    """Where a hop from ``p`` to ``q`` gets a point: just before and after each vertex abscissa.
 
     Between consecutive vertex abscissae a monotone cell is a trapezoid
     (convex).  The hop gets a point just before and just after every vertex
@@ -23,40 +21,87 @@ def _hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> list[np.ndarray]:
     polyline is inside the cell, also where a vertical edge changes the slice
     at that abscissa.  A hop that starts or ends on a vertex abscissa (a lane
     along a vertical wall, as beside an obstacle's clearance ring) gets the
-    point just inside it too.
+    point just inside it too.  In driving order.
     """
     lo_x, hi_x = sorted((float(p[0]), float(q[0])))
-    xs = np.unique(np.asarray(cell.polygon.exterior.coords)[:, 0])
+    xs = cell.memo.get("vertex_x")
+    if xs is None:
+        xs = cell.memo["vertex_x"] = np.unique(np.asarray(cell.polygon.exterior.coords)[:, 0])
     xs = xs[(xs >= lo_x) & (xs <= hi_x)]
     step = 1e-9 * max(1.0, abs(hi_x))
     right = p[0] < q[0]
-    # The four hops between two lanes (both orientations of each) pass the same
-    # abscissae: each slice is cut from the polygon once per cell.
-    slices = cell.memo.setdefault("slices", {})
     out = []
     for x in xs if right else xs[::-1]:
         for xx in ((x - step, x + step) if right else (x + step, x - step)):
-            if not lo_x < xx < hi_x:
-                continue  # p's and q's own abscissae: they are on the slice already
-            t = (xx - p[0]) / (q[0] - p[0])
-            y = p[1] + t * (q[1] - p[1])
-            sl = slices.get(xx, False)
-            if sl is False:
-                sl = slices[xx] = slice_of(cell.polygon, float(xx))
-            if sl is None:
-                continue
-            out.append(np.array([xx, min(max(y, sl[0]), sl[1])]))
+            if lo_x < xx < hi_x:  # p's and q's own abscissae are on the slice already
+                out.append(float(xx))
     return out
+
+
+def _slices(cell: Cell, xs: list[float]) -> dict[float, tuple[float, float] | None]:
+    """The cell's slices at ``xs``, each cut from the polygon once per cell.
+
+    As :func:`~doublecover.decomposition.lanes.slice_of`: the y-interval of
+    the cell on the line x = const, None where the line misses it.
+
+    The four hops between two lanes (both orientations of each) pass the
+    same abscissae; the ones not seen before are cut in one vectorised call.
+    """
+    memo = cell.memo.setdefault("slices", {})
+    todo = sorted({x for x in xs if x not in memo})
+    if todo:
+        poly = cell.polygon
+        _, ymin, _, ymax = poly.bounds
+        pts = np.empty((len(todo), 2, 2))
+        pts[:, :, 0] = np.asarray(todo)[:, None]
+        pts[:, 0, 1], pts[:, 1, 1] = ymin - 1.0, ymax + 1.0
+        cuts = shapely.intersection(poly, shapely.linestrings(pts))
+        empty = shapely.is_empty(cuts)
+        bounds = shapely.bounds(cuts)
+        for x, e, b in zip(todo, empty, bounds, strict=True):
+            memo[x] = None if e else (float(b[1]), float(b[3]))
+    return memo
+
+
+def _hop(p: np.ndarray, q: np.ndarray, xs: list[float],
+         slices: dict[float, tuple[float, float] | None]) -> np.ndarray:
+    """The hop from ``p`` to ``q`` through points at ``xs`` (:func:`_abscissae`), each on
+    the straight hop clamped to the cell's slice there."""
+    out = [p]
+    for xx in xs:
+        sl = slices[xx]
+        if sl is None:
+            continue
+        t = (xx - p[0]) / (q[0] - p[0])
+        y = p[1] + t * (q[1] - p[1])
+        out.append(np.array([xx, min(max(y, sl[0]), sl[1])]))
+    return np.vstack([*out, q])
+
+
+def cell_hops(cell: Cell, pairs: list[tuple[np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+    """:func:`cell_hop` of every ``(p, q)`` in ``pairs``, the straight ones tested at once."""
+    if not pairs:
+        return []
+    shapely.prepare(cell.polygon)
+    starts = np.array([p for p, _ in pairs], dtype=float)
+    ends = np.array([q for _, q in pairs], dtype=float)
+    same = np.all(starts == ends, axis=1)
+    geoms = np.empty(len(pairs), dtype=object)
+    if np.any(~same):
+        geoms[~same] = shapely.linestrings(np.stack([starts[~same], ends[~same]], axis=1))
+    if np.any(same):
+        geoms[same] = shapely.points(starts[same])
+    # Most hops are straight: the covers test spares them the slice walk.
+    inside = shapely.covers(cell.polygon, geoms)
+    walks = {int(k): _abscissae(cell, *pairs[k]) for k in np.flatnonzero(~inside)}
+    slices = _slices(cell, [x for xs in walks.values() for x in xs])
+    return [np.vstack(pq) if ok else _hop(*pq, walks[k], slices)
+            for k, (pq, ok) in enumerate(zip(pairs, inside, strict=True))]
 
 
 def cell_hop(cell: Cell, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The hop from lane end ``p`` to the next lane's start ``q``, inside the cell, (K, 2) [m]."""
-    straight = np.vstack([p, q])
-    # Most hops are straight: one prepared covers test spares the slice walk.
-    shapely.prepare(cell.polygon)
-    if cell.polygon.covers(LineString(straight) if not np.array_equal(p, q) else Point(p)):
-        return straight
-    return np.vstack([p, *_hop(cell, p, q), q])
+    return cell_hops(cell, [(p, q)])[0]
 
 
 @dataclass(frozen=True)
@@ -137,8 +182,9 @@ def _sweeps(cell: Cell) -> list[Sweep]:
     # hop[k][a][b]: from lane k's end in orientation a to lane k+1's start in b,
     # for the left-to-right order; the right-to-left hops are their reverses.
     ends = [(ln, ln[::-1]) for ln in lanes]  # orientation 0 = up, 1 = down
-    hop = [[[cell_hop(cell, ends[k][a][-1], ends[k + 1][b][0]) for b in (0, 1)] for a in (0, 1)]
-           for k in range(n - 1)]
+    flat = cell_hops(cell, [(ends[k][a][-1], ends[k + 1][b][0])
+                            for k in range(n - 1) for a in (0, 1) for b in (0, 1)])
+    hop = [[[flat[4 * k + 2 * a + b] for b in (0, 1)] for a in (0, 1)] for k in range(n - 1)]
     lengths = [[[polyline_length(h) for h in row] for row in pair] for pair in hop]
     out: list[Sweep] = []
     seen: set[tuple[float, ...]] = set()
