@@ -61,6 +61,47 @@ def test_best_insertion_is_the_numpy_matrix_argmin(g, v, seed, scale, ties):
     assert best_insertion(a_end, b_start, starts, ends, inner) == (gi, vi, cost[gi, vi])
 
 
+def _insert_cheapest_numpy(order, flip, s, e, rest):
+    """The sweep start's cheapest insertion as first written, on numpy rows."""
+    order = list(order)
+    for k in rest:
+        r = np.array(order)
+        ends = np.where(flip[r, None], s[r], e[r])
+        nexts = np.roll(np.where(flip[r, None], e[r], s[r]), -1, axis=0)
+        base = np.linalg.norm(ends - nexts, axis=1)
+        fwd = np.linalg.norm(ends - s[k], axis=1) + np.linalg.norm(e[k] - nexts, axis=1) - base
+        bwd = np.linalg.norm(ends - e[k], axis=1) + np.linalg.norm(s[k] - nexts, axis=1) - base
+        g_f, g_b = int(np.argmin(fwd)), int(np.argmin(bwd))
+        rev = bool(bwd[g_b] < fwd[g_f])
+        g = g_b if rev else g_f
+        flip[k] = rev
+        order.insert(g + 1, k)
+    return order
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_lanes=st.integers(1, 40), n_rest=st.integers(0, 60),
+       lattice=st.booleans())
+def test_cheapest_insertion_is_the_numpy_statement(seed, n_lanes, n_rest, lattice) -> None:
+    """The sweep start's insertion kernel makes the numpy statement's choices bit for bit:
+    the same order and the same directions, ties (a lattice) included."""
+    rng = np.random.default_rng(seed)
+    n = n_lanes + n_rest
+    s = rng.uniform(0, 10, (n, 2))
+    e = s + rng.normal(0, 0.5, (n, 2))
+    if lattice:
+        s, e = np.round(s), np.round(e)
+    flip = rng.random(n) < 0.5
+    order = list(rng.permutation(n_lanes))
+    rest = list(n_lanes + rng.permutation(n_rest))
+    want_flip = flip.copy()
+    want = _insert_cheapest_numpy(order, want_flip, s, e, rest)
+    got = polish._insert_cheapest(np.array(order, dtype=np.int64), flip, s, e,
+                                  np.array(rest, dtype=np.int64))
+    assert got.tolist() == want
+    assert np.array_equal(flip, want_flip)
+
+
 # ------------------------------------------------- neighbour-list ordering
 
 @settings(max_examples=15, deadline=None)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
+import shapely
 
 #: Segments per quarter circle of every buffer the planner builds (footprints,
 #: A_c, coverage checks): polygonal circles lose at most r (1 - cos(pi/64))
@@ -34,6 +36,19 @@ def polyline_length(xy: np.ndarray) -> float:
             total += math.sqrt(dx * dx + dy * dy)
         return total
     return float(np.linalg.norm(np.diff(a, axis=0), axis=1).sum())
+
+
+@functools.lru_cache(maxsize=64)
+def is_convex(polygon: shapely.Geometry) -> bool:
+    """Whether a polygon is its own convex hull (kept for the last few polygons asked).
+
+    Examples
+    --------
+    >>> from shapely.geometry import Polygon, box
+    >>> is_convex(box(0, 0, 2, 1)), is_convex(Polygon([(0, 0), (2, 0), (2, 2), (1, 1), (0, 2)]))
+    (True, False)
+    """
+    return bool(polygon.equals(polygon.convex_hull))
 
 
 def distance_matrix(p: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:

@@ -27,7 +27,7 @@ import numba
 import numpy as np
 from shapely.geometry import Polygon
 
-from doublecover.geometry import distance_matrix
+from doublecover.geometry import distance_matrix, is_convex
 from doublecover.graphs import free_path
 from doublecover.routing.chain import CONNECTION, HOP, Chain, Variant
 from doublecover.routing.ordering import improve_order, order_ends
@@ -271,21 +271,56 @@ def _sweep_start(chain: Chain, s: np.ndarray, e: np.ndarray) -> tuple[list[int],
         up = s[k, 1] <= e[k, 1]
         flip[k] = up != (i % 2 == 0)
     order = lanes[:] if lanes else others[:1]
-    for k in others:
-        if k in order:
-            continue
-        r = np.array(order)
-        ends = np.where(flip[r, None], s[r], e[r])
-        nexts = np.roll(np.where(flip[r, None], e[r], s[r]), -1, axis=0)
-        base = np.linalg.norm(ends - nexts, axis=1)
-        fwd = np.linalg.norm(ends - s[k], axis=1) + np.linalg.norm(e[k] - nexts, axis=1) - base
-        bwd = np.linalg.norm(ends - e[k], axis=1) + np.linalg.norm(s[k] - nexts, axis=1) - base
-        g_f, g_b = int(np.argmin(fwd)), int(np.argmin(bwd))
-        rev = bool(bwd[g_b] < fwd[g_f])
+    rest = np.array([k for k in others if k not in order], dtype=np.int64)
+    full = _insert_cheapest(np.array(order, dtype=np.int64), flip, s, e, rest)
+    return [int(k) for k in full], flip
+
+
+@numba.njit(cache=True)
+def _insert_cheapest(order: np.ndarray, flip: np.ndarray, s: np.ndarray, e: np.ndarray,
+                     rest: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """Insert each work of ``rest`` in turn, driven either way, where it lengthens the
+    closed path through ``order`` least (ties: the first gap, forward); sets ``flip``.
+
+    Gap ``g`` runs from the end of ``order[g]`` to the start of ``order[g + 1]``
+    (cyclically); the costs are the ``sqrt(dx * dx + dy * dy)`` of
+    :func:`numpy.linalg.norm` over rows, added in the order of the numpy
+    statement this kernel replaced (held to it bit for bit in the tests).
+    """
+    m = order.shape[0]
+    out = np.empty(m + rest.shape[0], dtype=np.int64)
+    out[:m] = order
+    for k in rest:
+        best_f = np.inf
+        best_b = np.inf
+        g_f = 0
+        g_b = 0
+        for g in range(m):
+            a = out[g]
+            b = out[(g + 1) % m]
+            ex, ey = (s[a, 0], s[a, 1]) if flip[a] else (e[a, 0], e[a, 1])
+            nx, ny = (e[b, 0], e[b, 1]) if flip[b] else (s[b, 0], s[b, 1])
+            dx, dy = ex - nx, ey - ny
+            base = np.sqrt(dx * dx + dy * dy)
+            dx, dy = ex - s[k, 0], ey - s[k, 1]
+            d1 = np.sqrt(dx * dx + dy * dy)
+            dx, dy = e[k, 0] - nx, e[k, 1] - ny
+            fwd = d1 + np.sqrt(dx * dx + dy * dy) - base
+            dx, dy = ex - e[k, 0], ey - e[k, 1]
+            d1 = np.sqrt(dx * dx + dy * dy)
+            dx, dy = s[k, 0] - nx, s[k, 1] - ny
+            bwd = d1 + np.sqrt(dx * dx + dy * dy) - base
+            if fwd < best_f:
+                best_f, g_f = fwd, g
+            if bwd < best_b:
+                best_b, g_b = bwd, g
+        rev = best_b < best_f
         g = g_b if rev else g_f
         flip[k] = rev
-        order.insert(g + 1, k)
-    return order, flip
+        out[g + 2:m + 1] = out[g + 1:m].copy()
+        out[g + 1] = k
+        m += 1
+    return out
 
 
 def _end_distances(works: Sequence[Segment]) -> np.ndarray:
@@ -300,7 +335,7 @@ def new_joint(a: Segment, b: Segment, workspace: Polygon | None) -> tuple[Segmen
     Straight in a convex workspace, a free path otherwise; a hop (explore
     mode) when it joins two lanes of one cell, a connection otherwise.
     """
-    convex = workspace is None or workspace.equals(workspace.convex_hull)
+    convex = workspace is None or is_convex(workspace)
     path = (np.vstack([a.xy[-1], b.xy[0]]) if convex
             else free_path(a.xy[-1], b.xy[0], workspace))
     same_cell = a.mode == b.mode == Mode.EXPLORE and a.edge is not None and a.edge == b.edge

@@ -107,7 +107,8 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
     cache : dict, optional
         Memo of the edges' variants, kept across calls on one problem
         (:attr:`PlanningProblem.cache`): building cell sweeps dominates the
-        cost of a realisation otherwise.
+        cost of a realisation otherwise.  With ``polish``, the polished
+        chain is kept by the chain it polished.
     merge_cells : bool
         Sweep a run of consecutive cells that the tour enters across their
         shared critical slice, in one x-direction (a continuous attachment,
@@ -148,7 +149,15 @@ def realise_tour(tour: Tour, sim: nx.MultiGraph, *, decomposition: Decomposition
         # Merging constrains the variants of a run; keep it only where it pays.
         if merged.length < plain.length - 1e-9:
             best = merged
-    return polish_works(best, workspace) if polish else best
+    if not polish:
+        return best
+    if cache is None:
+        return polish_works(best, workspace)
+    # Different tours often realise to the same chain (HCMR's nine on U100: seven).
+    memo = ("polish", best.signature())
+    if memo not in cache:
+        cache[memo] = polish_works(best, workspace)
+    return cache[memo]
 
 
 def _realise_groups(groups: list[list[tuple[int, tuple[int, int], dict]]], transit_at: list[int],
