@@ -129,6 +129,30 @@ def test_neighbour_list_ordering_is_a_permutation_no_longer_than_its_starts(
     assert ordering._tour_cost(D, *again) == pytest.approx(cost, abs=1e-9)
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 80), lattice=st.booleans(),
+       keep_first=st.booleans())
+def test_threaded_order_search_is_the_serial_one(seed: int, n: int, lattice: bool,
+                                                 keep_first: bool) -> None:
+    """The starts improved on a thread pool give the serial search's order bit for bit."""
+    from unittest import mock
+
+    from doublecover.routing import ordering
+
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 10, (n, 2))
+    ends = np.empty((2 * n, 2))
+    ends[0::2], ends[1::2] = a, a + rng.normal(0, 0.5, (n, 2))
+    if lattice:  # ties between orders
+        ends = np.round(ends)
+    D = np.linalg.norm(ends[:, None] - ends[None], axis=2)
+    with mock.patch.object(ordering, "THREADED_PIECES", 10**9):
+        serial = ordering.order_ends(D, keep_first=keep_first)
+    with mock.patch.object(ordering, "THREADED_PIECES", 0):
+        threaded = ordering.order_ends(D, keep_first=keep_first)
+    assert np.array_equal(serial[0], threaded[0]) and np.array_equal(serial[1], threaded[1])
+
+
 def _variant(start: np.ndarray, end: np.ndarray, inner: float):
     from doublecover.routing.chain import Variant
 

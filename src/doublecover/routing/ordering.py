@@ -16,6 +16,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from doublecover.threads import map_largest_first
+
 __all__ = ["improve_order", "order_ends"]
 
 #: Passes of the local search (each pass runs 2-opt and or-opt to the end).
@@ -30,6 +32,11 @@ NN_STARTS = 6
 FULL_SEARCH_MAX = 300
 #: Nearest piece ends each end's neighbour list holds.
 NEIGHBOURS = 10
+#: From this many pieces the starts of :func:`order_ends` are improved on all cores
+#: (the kernels release the GIL).  Below it the threads' hand-overs of the GIL cost
+#: more than they save (random pieces on two cores: 70 pieces 4.2 -> 4.0 ms,
+#: 90 pieces 6.2 -> 4.8 ms, 300 pieces 102 -> 60 ms).
+THREADED_PIECES = 90
 
 
 def _tour_cost(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> float:
@@ -37,7 +44,7 @@ def _tour_cost(D: np.ndarray, order: np.ndarray, orient: np.ndarray) -> float:
     return float(D[E[:-1], S[1:]].sum())
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _reverse(order: np.ndarray, orient: np.ndarray, i: int, j: int) -> None:
     """Reverse positions i .. j in place, each piece then driven the other way."""
     a, b = i, j
@@ -50,7 +57,7 @@ def _reverse(order: np.ndarray, orient: np.ndarray, i: int, j: int) -> None:
         orient[k] = 1 - orient[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _refresh(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray, E: np.ndarray,
              link: np.ndarray, lo: int, hi: int, with_links: bool) -> None:
     """Entry ``S`` and exit ``E`` end of the pieces at positions lo .. hi and, with
@@ -65,7 +72,7 @@ def _refresh(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray
             link[t] = D[E[t], S[t + 1]]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _run_gain(D: np.ndarray, S: np.ndarray, E: np.ndarray, i: int, last: int) -> float:
     """Length saved by taking the run at positions i .. last out (its neighbours joined)."""
     n = len(S)
@@ -79,7 +86,7 @@ def _run_gain(D: np.ndarray, S: np.ndarray, E: np.ndarray, i: int, last: int) ->
     return gain
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _price_slot(D: np.ndarray, S: np.ndarray, E: np.ndarray, p: int, s_first: int, e_last: int,
                 gain: float, best: float, best_p: int, best_rev: bool
                 ) -> tuple[float, int, bool]:
@@ -100,7 +107,7 @@ def _price_slot(D: np.ndarray, S: np.ndarray, E: np.ndarray, p: int, s_first: in
     return best, best_p, best_rev
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _scan_slots(D: np.ndarray, DT: np.ndarray, S: np.ndarray, E: np.ndarray, link: np.ndarray,
                 lo: int, hi: int, s_first: int, e_last: int, gain: float, best: float,
                 best_p: int, best_rev: bool) -> tuple[float, int, bool]:
@@ -125,7 +132,7 @@ def _scan_slots(D: np.ndarray, DT: np.ndarray, S: np.ndarray, E: np.ndarray, lin
     return best, best_p, best_rev
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _move_run(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
               E: np.ndarray, link: np.ndarray, i: int, last: int, p: int, rev: bool,
               work: np.ndarray, work_link: np.ndarray, with_links: bool) -> None:
@@ -167,7 +174,7 @@ def _move_run(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarra
     _refresh(D, order, orient, S, E, link, 0, n - 1, False)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
              E: np.ndarray, link: np.ndarray) -> bool:
     """For each i the best reversal of a run [i, j], applied in place; True if any."""
@@ -193,7 +200,7 @@ def _two_opt(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray
     return improved
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _or_opt(D: np.ndarray, DT: np.ndarray, order: np.ndarray, orient: np.ndarray,
             S: np.ndarray, E: np.ndarray, link: np.ndarray, max_run: int) -> bool:
     """Move runs of 1..max_run pieces to their best slot, either way round, in place.
@@ -230,7 +237,7 @@ def _or_opt(D: np.ndarray, DT: np.ndarray, order: np.ndarray, orient: np.ndarray
     return improved
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
                   E: np.ndarray, near: np.ndarray) -> bool:
     """:func:`_two_opt` over the runs [i, j] whose reversal links an end to a listed neighbour.
@@ -283,7 +290,7 @@ def _two_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.nd
     return improved
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _or_opt_near(D: np.ndarray, order: np.ndarray, orient: np.ndarray, S: np.ndarray,
                  E: np.ndarray, max_run: int, near: np.ndarray) -> bool:
     """:func:`_or_opt` over the slots next to a listed neighbour of the run's ends."""
@@ -369,7 +376,7 @@ def _orient_greedily(D: np.ndarray, order: np.ndarray) -> np.ndarray:
     return orient
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _nearest_neighbour(D: np.ndarray, first: int, flip: int) -> tuple[np.ndarray, np.ndarray]:
     """The chain that always drives to the nearest free piece end, from ``first``."""
     n = D.shape[0] // 2
@@ -433,17 +440,26 @@ def order_ends(D: np.ndarray, *, keep_first: bool = False) -> tuple[np.ndarray, 
     if n <= 1:
         return np.arange(n), np.zeros(n, dtype=np.int64)
     base = np.arange(n, dtype=np.int64)
-    starts = [(base, _orient_greedily(D, base))]
+    base_orient = _orient_greedily(D, base)
+    # (-1, 0): the given order; (f, o): the nearest-neighbour chain from piece f's end o.
+    starts = [(-1, 0)]
     if not keep_first:
         firsts = np.unique(np.linspace(0, n - 1, min(n, NN_STARTS)).round().astype(np.int64))
-        starts += [_nearest_neighbour(D, int(f), o) for f in firsts for o in (0, 1)]
+        starts += [(int(f), o) for f in firsts for o in (0, 1)]
     near = _neighbours(D) if n > FULL_SEARCH_MAX else None
     D = np.ascontiguousarray(D, dtype=float)
     DT = np.ascontiguousarray(D.T)
-    best: tuple[float, np.ndarray, np.ndarray] | None = None
-    for order, orient in starts:
+
+    def improved(start: tuple[int, int]) -> tuple[float, np.ndarray, np.ndarray]:
+        first, flip = start
+        order, orient = ((base, base_orient) if first < 0
+                         else _nearest_neighbour(D, first, flip))
         order, orient = _improve(D, order, orient, near, DT)
-        cost = _tour_cost(D, order, orient)
+        return _tour_cost(D, order, orient), order, orient
+
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for cost, order, orient in map_largest_first(improved, starts,
+                                                  threaded=n >= THREADED_PIECES):
         if best is None or cost < best[0] - 1e-12:
             best = (cost, order, orient)
     assert best is not None
