@@ -165,6 +165,21 @@ def test_chain_signature_is_its_content(seed: int, n: int, which: int) -> None:
     assert c.signature() != a.signature()
 
 
+def test_chain_signature_tells_where_points_belong() -> None:
+    """The same stream of points, cut into segments elsewhere, signs differently."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
+    q = np.array([[9.0, 9.0], [9.0, 9.0]])
+
+    def chain(cut: int) -> Chain:
+        a = Segment(Mode.EXPLORE, pts[:cut], edge=1)
+        b = Segment(Mode.EXPLORE, pts[cut:], edge=1)
+        join = Segment(Mode.TRANSIT, q)
+        return Chain((a, b), (join, join), (CONNECTION, CONNECTION))
+
+    assert chain(2).signature() != chain(3).signature()
+    assert chain(2).signature() == chain(2).signature()
+
+
 def _descend_reference(cuts, seg_time, gain3, alpha, n):
     """The cut descent as numpy vectors (the code before the kernel)."""
     k = len(cuts)

@@ -63,14 +63,15 @@ class Chain:
         """SHA-256 of the chain's content (every segment's mode, edge, wait and points,
         every joint kind): equal chains have equal signatures, so work done on a chain
         (its split) can be kept by it."""
-        h = hashlib.sha256()
-        for seg in (*self.works, *self.joints):
-            h.update(f"{seg.mode.value}|{seg.edge}|{seg.wait!r}|{len(seg.xy)}|".encode())
-            h.update(np.ascontiguousarray(seg.xy, dtype=float).tobytes())
-            if seg.crack is not None:
-                h.update(b"c%d|" % len(seg.crack))
-                h.update(np.ascontiguousarray(seg.crack, dtype=float).tobytes())
-        h.update("|".join(self.joint_kinds).encode())
+        segs = (*self.works, *self.joints)
+        # One line per segment fixes how the stream of coordinates below splits.
+        head = "\n".join(f"{seg.mode.value}|{seg.edge}|{seg.wait!r}|{len(seg.xy)}|"
+                         f"{-1 if seg.crack is None else len(seg.crack)}" for seg in segs)
+        h = hashlib.sha256(head.encode())
+        h.update(b"#" + "|".join(self.joint_kinds).encode() + b"#")
+        arrays = [seg.xy for seg in segs] + [seg.crack for seg in segs if seg.crack is not None]
+        if arrays:  # every one (K, 2) float (Segment makes them so)
+            h.update(np.concatenate(arrays).tobytes())
         return h.digest()
 
     def durations(self, robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
