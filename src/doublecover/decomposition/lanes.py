@@ -351,12 +351,20 @@ def _candidates(cells: Sequence[Polygon], lines: np.ndarray, r: float, h: float
 
 
 def _unsensed(cells: Sequence[Polygon], lane_sets: Sequence[Sequence[np.ndarray]],
-              fp: _Footprints) -> list[shapely.Geometry]:
-    """Per cell: the part of it that no lane of any cell senses (checked at ``R_CHECK r``)."""
+              fp: _Footprints, only: Sequence[int] | None = None) -> list[shapely.Geometry]:
+    """Per cell: the part of it that no lane of any cell senses (checked at ``R_CHECK r``).
+
+    ``only``: the cells to check (the others count as sensed: lanes are only
+    ever added, so a cell found sensed stays sensed).
+    """
     geoms = [fp(ln) for lanes in lane_sets for ln in lanes]
     tree = shapely.STRtree(geoms)
+    check = set(range(len(cells)) if only is None else only)
     out = []
-    for poly in cells:
+    for k, poly in enumerate(cells):
+        if k not in check:
+            out.append(Polygon())
+            continue
         rest = poly
         for j in tree.query(poly):
             rest = rest.difference(geoms[j])
@@ -388,14 +396,15 @@ def _repair_lanes(poly: Polygon, rest: shapely.Geometry, r: float, h: float
 def _cover(cells: Sequence[Polygon], lane_sets: list[list[np.ndarray]], r: float, h: float,
            h_max: float, fp: _Footprints) -> list[list[np.ndarray]]:
     """Add lanes until every cell is sensed: local repairs, then the cell's own lanes."""
+    todo: list[int] | None = None  # the first round checks every cell, later ones the repaired
     for _ in range(REPAIR_ROUNDS):
-        rests = _unsensed(cells, lane_sets, fp)
+        rests = _unsensed(cells, lane_sets, fp, todo)
         todo = [k for k, g in enumerate(rests) if not g.is_empty]
         if not todo:
             return lane_sets
         for k in todo:
             lane_sets[k] = lane_sets[k] + _repair_lanes(cells[k], rests[k], r, h)
-    rests = _unsensed(cells, lane_sets, fp)
+    rests = _unsensed(cells, lane_sets, fp, todo)
     for k, g in enumerate(rests):
         if not g.is_empty:
             lane_sets[k] = lane_sets[k] + list(cell_lanes(cells[k], r=r, h_max=h_max))

@@ -211,18 +211,22 @@ def allocate(problem: PlanningProblem, tour: Tour, *, merge_cells: bool = True,
                          as_traversed=paper and not regulated,
                          polish=problem.conditions.polish and not paper)
     piece = problem.conditions.lane_piece
-    if piece is not None and not paper and sc.team.n_robots > 1 and sc.depot_poses() is None:
-        chain = chain.subdivided(piece)  # the split may cut inside lanes
+    pieces = piece is not None and not paper and sc.team.n_robots > 1 and sc.depot_poses() is None
     # Different tours often realise to the same chain (HCMR's candidates on U100: 9
-    # tours, 3 chains); the split depends only on the chain and the problem.
+    # tours, 4 chains); its pieces and split depend only on the chain and the problem.
     key = ("split", chain.signature())
-    split = problem.cache.get(key)
-    if split is None:
-        split = problem.cache[key] = split_chain(
+    hit = problem.cache.get(key)
+    if hit is None:
+        if pieces:
+            assert piece is not None
+            chain = chain.subdivided(piece)  # the split may cut inside lanes
+        split = split_chain(
             chain, n_robots=sc.team.n_robots, robot=sc.robot, alpha=sc.team.alpha,
             polish=problem.conditions.polish and not paper,
             start_positions=problem.start_positions(), workspace=sc.workspace,
             returns=problem.returns)
+        hit = problem.cache[key] = (chain, split)
+    chain, split = hit
     return Allocation(tuple(tour), chain, split)
 
 
