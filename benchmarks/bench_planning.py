@@ -1,10 +1,12 @@
 """Planning time per stage: the real 100-density maps, and stage-by-stage scaling.
 
-Two modes::
+Three modes::
 
     python benchmarks/bench_planning.py [--planner g-mscc] [--repeats 5]
     python benchmarks/bench_planning.py stages [--factors 1 2 3 4 5] [--planners hcmr lawnmower]
                                                [--extra] [--tag NAME] [--report]
+    python benchmarks/bench_planning.py ab --src OLD/src NEW/src [--planners hcmr lawnmower]
+                                           [--rounds 4] [--repeats 7] [--map M] [--report]
 
 The first (issue 2 acceptance) prints the median per-stage times on the four
 real 100-density maps and writes ``benchmarks/results/planning-<planner>-<date>.md``.
@@ -25,6 +27,16 @@ the paper's site, ``bench_hcmr_stress.py``'s generators) and U100 (shared
 one process after a warm-up).  ``--report`` writes the JSON rows to
 ``benchmarks/results/scaling-stages-<tag>-<date>.json``.  Run big sweeps under
 a memory cap: ``prlimit --as=6000000000 -- python benchmarks/bench_planning.py stages``.
+
+``ab`` (issue 10's U100 <= 0.6 s "in total including extraction"): U100 (or
+``--map``) with 3 robots, each ``--src`` checkout in a fresh process per
+round, the checkouts taking turns within a round, so that the host's drift
+(10-15 % over minutes here) falls on all of them alike.  Each process reads
+the map and plans it ``--repeats`` times after one warm-up (numba caches
+loaded) and reports its medians: total (read + extract + plan), extraction,
+plan and the stages; the table gives the median over rounds per checkout
+and planner, with the ratio to the first checkout.  ``--report`` writes it
+to ``benchmarks/results/planning-ab-<date>.md``.
 """
 
 from __future__ import annotations
@@ -85,6 +97,96 @@ def run_real_maps(planner: str, repeats: int, out_dir: str) -> None:
     path = out / f"planning-{planner}-{today}.md"
     path.write_text("\n".join(lines) + "\n")
     print(f"wrote {path}")
+
+
+# ---------------------------------------------------------------- ab: old and new in turn
+
+_AB_CHILD = r"""
+import dataclasses, json, statistics, sys, time
+from doublecover.bench.runner import load_map_file
+from doublecover.bench.data import crackmaps_dir
+from doublecover.pipeline import plan
+path, planner, repeats = crackmaps_dir() / sys.argv[1], sys.argv[2], int(sys.argv[3])
+rows = []
+for k in range(repeats + 1):
+    t0 = time.perf_counter()
+    sc, extra = load_map_file(path)
+    t1 = time.perf_counter()
+    sc = sc.replace(team=dataclasses.replace(sc.team, n_robots=3))
+    res = plan(sc, planner=planner, seed=0, extra_timings=extra)
+    t2 = time.perf_counter()
+    if k:  # the first run loads the numba caches
+        rows.append({"total": t2 - t0, "extract": t1 - t0, "plan": t2 - t1,
+                     **{s: res.timings[s] for s in ("crack_graph", "decomposition", "graphs",
+                                                    "routing")}})
+print(json.dumps({"median": {key: statistics.median(r[key] for r in rows) for key in rows[0]},
+                  "path_m": res.metrics["total_path_length_m"],
+                  "task_time_s": res.metrics["task_time_s"]}))
+"""
+AB_KEYS = ("total", "extract", "plan", "crack_graph", "decomposition", "graphs", "routing")
+
+
+def run_ab(srcs: list[Path], planners: list[str], rounds: int, repeats: int, map_name: str,
+           report: bool) -> None:
+    from doublecover.bench.data import shared_dir
+    from doublecover.bench.suites import machine_line
+
+    machine = machine_line()
+    print(machine, flush=True)
+    shared = shared_dir()
+    if shared is None:
+        raise SystemExit("the shared crack maps were not found (set DOUBLECOVER_SHARED)")
+    env = {**os.environ, "DOUBLECOVER_SHARED": str(shared)}
+    got: dict[tuple[str, int], list[dict]] = {}
+    start = dt.datetime.now(dt.UTC)
+    for r in range(rounds):
+        for planner in planners:
+            for i, src in enumerate(srcs):
+                proc = subprocess.run(
+                    [sys.executable, "-c", _AB_CHILD, map_name, planner, str(repeats)],
+                    env={**env, "PYTHONPATH": str(src)}, capture_output=True, text=True)
+                if proc.returncode != 0:
+                    last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+                    raise SystemExit(f"{src} / {planner}: {last}")
+                row = json.loads(proc.stdout.strip().splitlines()[-1])
+                got.setdefault((planner, i), []).append(row)
+                med = row["median"]
+                print(f"round {r + 1} {planner:>10} {src}: total {med['total']:.3f} s "
+                      f"(extract {med['extract']:.3f}, plan {med['plan']:.3f})", flush=True)
+    end = dt.datetime.now(dt.UTC)
+    lines = [f"# U100 in total, checkouts in turn ({end.date().isoformat()})", "",
+             machine,
+             f"`python benchmarks/bench_planning.py ab --src {' '.join(map(str, srcs))} "
+             f"--planners {' '.join(planners)} --rounds {rounds} --repeats {repeats} "
+             f"--map {map_name}`, {start:%H:%M}-{end:%H:%M} UTC.  Per round every checkout "
+             f"runs once per planner in a fresh process (a warm-up, then the median of "
+             f"{repeats} reads and plans); below, the median over the {rounds} rounds [s], "
+             "and the ratio of the total to the first checkout's.  Total = reading the map "
+             "(extraction included) + planning, 3 robots.", "",
+             "| planner | checkout | total | ratio | extract | plan | crack graph | "
+             "decomposition | graphs | routing | path [m] | task time [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for planner in planners:
+        base = None
+        for i, src in enumerate(srcs):
+            rows = got[(planner, i)]
+            med = {k: statistics.median(r["median"][k] for r in rows) for k in AB_KEYS}
+            base = med["total"] if base is None else base
+            lines.append(f"| {planner} | `{src}` | **{med['total']:.3f}** | "
+                         f"{med['total'] / base:.3f} | "
+                         + " | ".join(f"{med[k]:.3f}" for k in AB_KEYS[1:])
+                         + f" | {rows[-1]['path_m']:.3f} | {rows[-1]['task_time_s']:.1f} |")
+    lines += ["", "Spread over rounds (total, min-max): " + "; ".join(
+        f"{planner} `{src}` {min(r['median']['total'] for r in got[(planner, i)]):.3f}-"
+        f"{max(r['median']['total'] for r in got[(planner, i)]):.3f}"
+        for planner in planners for i, src in enumerate(srcs)) + "."]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if report:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        path = RESULTS / f"planning-ab-{end.date().isoformat()}.md"
+        path.write_text(text)
+        print(f"wrote {path}")
 
 
 # ---------------------------------------------------------------- stages: child
@@ -306,6 +408,18 @@ def main(argv: list[str] | None = None) -> None:
                         help="package source the children import (e.g. an older commit's src)")
         args = ap.parse_args(argv[1:])
         run_stages(args.factors, args.planners, args.extra, args.tag, args.report, args.src)
+        return
+    if argv[:1] == ["ab"]:
+        ap = argparse.ArgumentParser(description="U100 in total, checkouts in turn (issue 10)")
+        ap.add_argument("--src", type=Path, nargs="+", default=[ROOT / "src"],
+                        help="package src directories to compare (the first is the base)")
+        ap.add_argument("--planners", nargs="+", default=["hcmr", "lawnmower"])
+        ap.add_argument("--rounds", type=int, default=4)
+        ap.add_argument("--repeats", type=int, default=7)
+        ap.add_argument("--map", default=MAPS[0], help="shared map (default: U100 map 1)")
+        ap.add_argument("--report", action="store_true")
+        args = ap.parse_args(argv[1:])
+        run_ab(args.src, args.planners, args.rounds, args.repeats, args.map, args.report)
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--planner", default="g-mscc")

@@ -48,7 +48,7 @@ import numba
 import numpy as np
 
 from doublecover.errors import InvalidScenarioError
-from doublecover.threads import map_largest_first
+from doublecover.parallel import map_largest_first
 
 __all__ = ["candidate_vertices", "min_node_cover", "min_node_covers", "point_segment_distance",
            "shortcut_is_valid"]

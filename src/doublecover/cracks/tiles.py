@@ -41,7 +41,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from doublecover.cracks.pixels import Components, components
-from doublecover.threads import map_largest_first
+from doublecover.parallel import map_largest_first
 
 __all__ = ["TILE", "TILE_FROM_PIXELS", "TILE_MARGIN", "disjoint_boxes", "skeleton_pixels",
            "tile_grid"]

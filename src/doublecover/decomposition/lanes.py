@@ -30,6 +30,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 
 from doublecover.geometry import QUAD_SEGS, distance_matrix
+from doublecover.parallel import map_forked
 
 #: Default lane half-spacing as a fraction of r (h_max = 0.95 r).
 H_MAX_FRACTION = 0.95
@@ -50,6 +51,8 @@ N_OFFSETS = 2
 REPAIR_ROUNDS = 3
 #: Trim lane ends to what only they sense (False: only drop whole lanes).
 TRIM = True
+#: Sites of at least this many cells lay out one lane family in a forked child.
+FORKED_CELLS = 16
 
 Lanes = tuple[np.ndarray, ...]
 
@@ -564,8 +567,9 @@ def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: flo
     for k in range(max(1, n_offsets)):
         off = h_max + k * s / max(1, n_offsets)  # k = 0: a line h_max from the left wall
         families.append((s, xmin + off - s * math.floor(off / s)))
-    best: tuple[float, list[Lanes], float, float] | None = None
-    for spacing, first in families:
+
+    def layouts(family: tuple[float, float]) -> list[tuple[float, list[Lanes]]]:
+        spacing, first = family
         h = 0.5 * spacing
         lines = first + spacing * np.arange(-1, math.ceil((xmax - first) / spacing) + 2)
         fp = _Footprints(r)
@@ -573,9 +577,17 @@ def site_lanes(cells: Sequence[Polygon], free: Polygon | MultiPolygon, *, r: flo
         if beyond_cells:
             covered = _reach_outside(cells, covered, free, r, h, fp)
         cover = _Cover([_sorted(ls) for ls in covered], free, fp)
+        out = []
         for longest in (True, False):
             pruned = [_sorted(ls) for ls in cover.prune(trim=TRIM, longest_first=longest)]
-            score = _layout_score(pruned)
+            out.append((_layout_score(pruned), pruned))
+        return out
+
+    # The families are independent: on a large enough site, one of them in a forked child.
+    tried = map_forked(layouts, families, forked=len(cells) >= FORKED_CELLS)
+    best: tuple[float, list[Lanes], float, float] | None = None
+    for (spacing, first), options in zip(families, tried, strict=True):
+        for score, pruned in options:
             if best is None or score < best[0] - 1e-9:
                 best = (score, pruned, spacing, first)
     assert best is not None

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from doublecover.threads import map_largest_first
+from doublecover.parallel import map_largest_first
 
 __all__ = ["improve_order", "order_ends"]
 
