@@ -37,7 +37,7 @@ def needs_fork(test):
 
 @needs_fork
 @pytest.mark.parametrize("n", [2, 3, 7])
-def test_the_forked_child_s_share_comes_back_in_order(n: int) -> None:
+def test_forked_child_s_share_comes_back_in_order(n: int) -> None:
     items = [np.arange(k, k + 5, dtype=float) for k in range(n)]
     pids: list[int] = []
 
@@ -56,7 +56,7 @@ def test_the_forked_child_s_share_comes_back_in_order(n: int) -> None:
 
 
 @needs_fork
-def test_a_failing_child_share_is_computed_here_and_fails_as_serial() -> None:
+def test_forked_failing_child_share_is_computed_here_and_fails_as_serial() -> None:
     # The child's share raises there; recomputed here, it raises the same error here.
     def fn(x: int) -> int:
         if x == 1:
@@ -68,7 +68,7 @@ def test_a_failing_child_share_is_computed_here_and_fails_as_serial() -> None:
 
 
 @needs_fork
-def test_a_failure_here_still_reaps_the_child() -> None:
+def test_forked_failure_here_still_reaps_the_child() -> None:
     me = os.getpid()
     seen: list[int] = []
 
@@ -95,3 +95,23 @@ def test_no_fork_where_it_is_not_safe() -> None:
 
     with ProcessPoolExecutor(1) as pool:  # a pool's worker leaves the cores to the pool
         assert pool.submit(parallel.can_fork).result() is False
+
+
+def test_the_fork_tests_run_in_a_fresh_process_when_they_cannot_here() -> None:
+    """In a long test session another test may leave a thread alive, so the fork tests
+    above skip: then they run in a process of their own, where nothing else runs."""
+    import subprocess
+    import sys
+
+    if parallel.can_fork():
+        return  # they ran above
+    if not hasattr(os, "fork") or parallel.cores() < 2:
+        pytest.skip("no fork or one core: map_forked is serial here")
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-k", "forked",
+         __file__], capture_output=True, text=True, timeout=300,
+        env={k: v for k, v in os.environ.items() if k != "DOUBLECOVER_FORK"})
+    summary = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else proc.stderr
+    assert proc.returncode == 0, summary
+    assert "5 passed" in summary and "skipped" not in summary, summary
+

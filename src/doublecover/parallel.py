@@ -91,6 +91,7 @@ def map_forked(fn: Callable[[T], R], items: Sequence[T],
     """
     import gc
     import pickle
+    import warnings
 
     n = len(items)
     if not forked or n < 2 or not can_fork():
@@ -103,7 +104,13 @@ def map_forked(fn: Callable[[T], R], items: Sequence[T],
         share[k].append(i)
         load[k] += sizes[i] if sizes else 1.0
     read, write = os.pipe()
-    pid = os.fork()
+    with warnings.catch_warnings():
+        # Python 3.12+ warns when the process has other OS threads; the Python threads
+        # were checked (can_fork), and the native pools (OpenBLAS) reset themselves in a
+        # fork (pthread_atfork).
+        warnings.filterwarnings("ignore", message=r".*fork\(\) may lead to deadlocks",
+                                category=DeprecationWarning)
+        pid = os.fork()
     if pid == 0:  # the child: its share, pickled into the pipe, then out without clean-up
         try:
             # A collection would walk (and copy, page by page) the whole inherited heap.
