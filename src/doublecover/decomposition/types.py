@@ -40,7 +40,8 @@ class Cell:
     left: int
     right: int
     lanes: tuple[np.ndarray, ...]
-    #: What is computed once per cell: its sweeps (:func:`doublecover.decomposition.sweeps`).
+    #: What is computed once per cell: its sweeps, and the slices and vertex abscissae
+    #: their hops use (:mod:`doublecover.decomposition.sweeps`).
     memo: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
